@@ -1,0 +1,268 @@
+"""Camera model and every sign convention of the project, in one place.
+
+Conventions
+-----------
+World frame
+    Floor plane ``(X, Y)`` in metres, ``Z`` up. A robot pose is
+    ``(x, y, heading)``; ``heading`` is in radians, counter-clockwise from
+    the world ``+X`` axis seen from above.
+Body frame
+    ``forward`` along the heading, ``left`` 90 degrees counter-clockwise of it.
+Camera frame
+    The camera sits at the robot's position and looks straight up. Its axes in
+    the body frame are ``x_c = forward``, ``y_c = left``, ``z_c = up``
+    (a proper rotation, so real images are not mirrored). A point at body
+    coordinates ``(forward, left)`` and height ``T_z`` above the camera images
+    at ::
+
+        u = cx + fx * forward / T_z        (column, to the right)
+        v = cy + fy * left    / T_z        (row, downwards)
+
+    which is eq. (4) of the paper with ``Z = 0`` and the image axes named.
+Image offsets
+    Matching code works on offsets from the principal point,
+    ``p = (u - cx, v - cy)``. Dividing by ``(fx, fy)`` and multiplying by
+    ``T_z`` gives metres on the ceiling, in the body frame of that frame.
+Rigid motion between two frames (eq. 5)
+    For ceiling points seen in frames A and B, in *metric* offsets
+    ``q = (p_u / fx, p_v / fy) * T_z`` ::
+
+        q_B = R(alpha) @ q_A + tau,    R(a) = [[cos a, -sin a], [sin a, cos a]]
+
+    With poses ``a = (x_a, y_a, h_a)`` and ``b = (x_b, y_b, h_b)``:
+    ``alpha = h_a - h_b`` and ``tau = R(-h_b) @ (a_xy - b_xy)``. The paper's
+    eq. (5) writes the same motion with ``R(-dH)``; ``dH`` here is always
+    ``h_b - h_a`` (:func:`relative_pose_from_motion`).
+Global poses (eq. 24)
+    Composition in SE(2) rotates the relative translation by the *global*
+    heading of the reference: ``b_xy = a_xy + R(h_a) @ d_xy``,
+    ``h_b = h_a + d_h`` (:func:`compose`). Eq. (24) as printed rotates by the
+    relative heading; the tests on simulated ground truth show that only the
+    global-heading reading reproduces the true poses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+import math
+from typing import Mapping
+
+import numpy as np
+
+__all__ = [
+    "Camera",
+    "rotation",
+    "wrap_angle",
+    "compose",
+    "relative",
+    "relative_pose_from_motion",
+    "motion_from_relative_pose",
+]
+
+
+def rotation(angle: float) -> np.ndarray:
+    """2-D rotation matrix ``[[cos, -sin], [sin, cos]]`` of ``angle`` radians."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def wrap_angle(angle):
+    """Wrap an angle (scalar or array, radians) into ``[-pi, pi)``."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def compose(pose_a, delta) -> np.ndarray:
+    """SE(2) composition: pose ``delta`` given in the frame of ``pose_a``.
+
+    Parameters
+    ----------
+    pose_a : array_like, shape (3,)
+        ``(x, y, heading)`` of the reference in the world.
+    delta : array_like, shape (3,)
+        ``(dx, dy, dheading)`` of the other pose in the reference's body frame.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        ``(x, y, heading)`` of the other pose in the world, heading wrapped.
+    """
+    xa, ya, ha = (float(v) for v in pose_a)
+    dx, dy, dh = (float(v) for v in delta)
+    c, s = math.cos(ha), math.sin(ha)
+    return np.array([xa + c * dx - s * dy, ya + s * dx + c * dy, float(wrap_angle(ha + dh))])
+
+
+def relative(pose_a, pose_b) -> np.ndarray:
+    """Inverse of :func:`compose`: ``pose_b`` expressed in ``pose_a``'s frame."""
+    xa, ya, ha = (float(v) for v in pose_a)
+    xb, yb, hb = (float(v) for v in pose_b)
+    c, s = math.cos(ha), math.sin(ha)
+    ddx, ddy = xb - xa, yb - ya
+    return np.array([c * ddx + s * ddy, -s * ddx + c * ddy, float(wrap_angle(hb - ha))])
+
+
+def relative_pose_from_motion(alpha: float, tau) -> np.ndarray:
+    """Relative pose of frame B in frame A's body frame from the image motion.
+
+    Parameters
+    ----------
+    alpha : float
+        Rotation of the metric rigid motion ``q_B = R(alpha) q_A + tau``.
+    tau : array_like, shape (2,)
+        Its translation, in metres.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        ``(dx, dy, dheading)`` such that ``compose(pose_a, result) == pose_b``.
+    """
+    tau = np.asarray(tau, dtype=float).reshape(2)
+    d_xy = -rotation(-alpha) @ tau
+    return np.array([d_xy[0], d_xy[1], float(wrap_angle(-alpha))])
+
+
+def motion_from_relative_pose(delta) -> tuple[float, np.ndarray]:
+    """Inverse of :func:`relative_pose_from_motion`: ``(alpha, tau)`` in metres."""
+    dx, dy, dh = (float(v) for v in delta)
+    alpha = float(wrap_angle(-dh))
+    tau = -rotation(alpha) @ np.array([dx, dy])
+    return alpha, tau
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole camera looking straight up at a ceiling ``ceiling_height`` above it.
+
+    Parameters
+    ----------
+    fx, fy : float
+        Focal lengths in pixels (``f / dx`` and ``f / dy`` of eq. 1).
+    cx, cy : float
+        Principal point in pixels.
+    width, height : int
+        Image size in pixels.
+    ceiling_height : float
+        ``T_z`` of the paper: height of the ceiling above the camera, metres.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    ceiling_height: float
+
+    def __post_init__(self):
+        for name in ("fx", "fy", "ceiling_height"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"Camera.{name} must be a positive finite number, got {value!r}")
+        for name in ("cx", "cy"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ValueError(f"Camera.{name} must be a finite number, got {value!r}")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, np.integer)) and value > 0):
+                raise ValueError(f"Camera.{name} must be a positive integer, got {value!r}")
+
+    # -- construction -----------------------------------------------------
+    @classmethod
+    def from_fov(cls, width: int = 320, height: int = 240, *, fov_deg: float = 100.0,
+                 ceiling_height: float = 2.5) -> "Camera":
+        """Square-pixel camera with horizontal field of view ``fov_deg``."""
+        if not 1.0 < fov_deg < 179.0:
+            raise ValueError(f"fov_deg must be between 1 and 179 degrees, got {fov_deg!r}")
+        f = (width / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
+        return cls(fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0,
+                   width=int(width), height=int(height), ceiling_height=float(ceiling_height))
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> "Camera":
+        """Build from a mapping with the field names; a missing key is named."""
+        missing = [k for k in ("fx", "fy", "cx", "cy", "width", "height", "ceiling_height")
+                   if k not in data]
+        if missing:
+            raise ValueError(f"camera description is missing {', '.join(missing)}")
+        return cls(fx=float(data["fx"]), fy=float(data["fy"]), cx=float(data["cx"]),
+                   cy=float(data["cy"]), width=int(data["width"]), height=int(data["height"]),
+                   ceiling_height=float(data["ceiling_height"]))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def scaled(self, width: int, height: int) -> "Camera":
+        """The same camera resampled to another image size."""
+        sx, sy = width / self.width, height / self.height
+        return Camera(fx=self.fx * sx, fy=self.fy * sy, cx=(self.cx + 0.5) * sx - 0.5,
+                      cy=(self.cy + 0.5) * sy - 0.5, width=int(width), height=int(height),
+                      ceiling_height=self.ceiling_height)
+
+    # -- scale --------------------------------------------------------------
+    @property
+    def pixels_per_metre(self) -> tuple[float, float]:
+        """``s = f / (dx * T_z)`` for the two image axes (pixels per ceiling metre)."""
+        return self.fx / self.ceiling_height, self.fy / self.ceiling_height
+
+    @property
+    def principal_point(self) -> np.ndarray:
+        return np.array([self.cx, self.cy])
+
+    # -- conversions ----------------------------------------------------------
+    def pixels_to_offsets(self, uv) -> np.ndarray:
+        """Pixel coordinates ``(u, v)`` to offsets from the principal point."""
+        return np.asarray(uv, dtype=float) - self.principal_point
+
+    def offsets_to_pixels(self, p) -> np.ndarray:
+        return np.asarray(p, dtype=float) + self.principal_point
+
+    def pixels_to_metres(self, uv) -> np.ndarray:
+        """Pixels ``(..., 2)`` to ceiling metres ``(forward, left)`` in the body frame."""
+        p = self.pixels_to_offsets(uv)
+        sx, sy = self.pixels_per_metre
+        return p / np.array([sx, sy])
+
+    def metres_to_pixels(self, q) -> np.ndarray:
+        """Ceiling metres ``(forward, left)`` ``(..., 2)`` to pixels ``(u, v)``."""
+        sx, sy = self.pixels_per_metre
+        return np.asarray(q, dtype=float) * np.array([sx, sy]) + self.principal_point
+
+    def project_body(self, points_body) -> np.ndarray:
+        """Project body-frame 3-D points ``(forward, left, up)`` (up relative to the camera).
+
+        Points at or below the camera plane give NaN.
+        """
+        pts = np.asarray(points_body, dtype=float)
+        up = pts[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(up > 0, self.cx + self.fx * pts[..., 0] / up, np.nan)
+            v = np.where(up > 0, self.cy + self.fy * pts[..., 1] / up, np.nan)
+        return np.stack([u, v], axis=-1)
+
+    def project_world(self, points_world, pose, camera_z: float = 0.0) -> np.ndarray:
+        """Project world points ``(X, Y, Z)`` seen from robot ``pose``.
+
+        ``camera_z`` is the camera's height above the floor; ``Z`` is measured
+        from the floor too.
+        """
+        pts = np.asarray(points_world, dtype=float)
+        x, y, h = (float(v) for v in pose)
+        c, s = math.cos(h), math.sin(h)
+        dx, dy = pts[..., 0] - x, pts[..., 1] - y
+        body = np.stack([c * dx + s * dy, -s * dx + c * dy, pts[..., 2] - camera_z], axis=-1)
+        return self.project_body(body)
+
+    def motion_matrix_pixels(self, alpha: float, tau_m) -> np.ndarray:
+        """2x3 affine matrix mapping pixels of A to pixels of B for a ceiling motion.
+
+        ``alpha`` and ``tau_m`` (metres) as in the module docstring; with
+        ``fx != fy`` the pixel map is affine, not rigid.
+        """
+        sx, sy = self.pixels_per_metre
+        S = np.diag([sx, sy])
+        Sinv = np.diag([1.0 / sx, 1.0 / sy])
+        A = S @ rotation(alpha) @ Sinv
+        c = self.principal_point
+        t = S @ np.asarray(tau_m, dtype=float) + c - A @ c
+        return np.hstack([A, t[:, None]])

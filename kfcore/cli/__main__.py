@@ -1,0 +1,5 @@
+import sys
+
+from kfcore.cli import main
+
+sys.exit(main())

@@ -1,0 +1,27 @@
+"""Shared fixtures: where ../shared is, the real images, artifacts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+REAL_PAIRS = SHARED / "data" / "real" / "ceiling_pairs"
+ARTIFACTS = REPO / "tests" / "artifacts"
+
+
+@pytest.fixture(scope="session")
+def real_pairs_dir() -> Path:
+    """The real ceiling images of ../shared; skipped (with the reason) on a clone without it."""
+    if not (REAL_PAIRS / "pg1.png").is_file():
+        pytest.skip(f"real images not found at {REAL_PAIRS} (this clone has no ../shared beside it)")
+    return REAL_PAIRS
+
+
+@pytest.fixture(scope="session")
+def artifacts_dir() -> Path:
+    """Folder for screenshots and reports the tests leave behind for a person to look at."""
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    return ARTIFACTS
