@@ -1,0 +1,330 @@
+"""Streaming frames from a video file or a folder of images.
+
+:func:`open_frames` gives a :class:`FrameSource` that yields ``(index, image)``
+one frame at a time (the video is never held in memory), knows its length
+when the container does, hashes its input (:meth:`FrameSource.sha256`) for
+the map's provenance and reads single frames at random (:meth:`FrameSource.read`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+import re
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+__all__ = ["FrameSource", "VideoFrames", "FolderFrames", "open_frames", "IMAGE_SUFFIXES",
+           "natural_key"]
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+_HASH_BLOCK = 1 << 20
+
+
+def natural_key(name: str):
+    """Sort key that orders ``frame2.png`` before ``frame10.png``."""
+    return [(0, int(part), part) if part.isdigit() else (1, 0, part.lower())
+            for part in re.split(r"(\d+)", name) if part]
+
+
+def _check_resize(resize):
+    if resize is None:
+        return None
+    try:
+        w, h = resize
+    except (TypeError, ValueError):
+        raise ValueError(f"resize must be (width, height), got {resize!r}") from None
+    if not all(isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n > 0
+               for n in (w, h)):
+        raise ValueError(f"resize must be two positive integers (width, height), got {resize!r}")
+    return int(w), int(h)
+
+
+class FrameSource:
+    """Frames of a video or an image folder, streamed.
+
+    Iterating yields ``(index, image)``: ``image`` is ``(H, W)`` uint8 when
+    ``gray`` (the default), else ``(H, W, 3)`` uint8 RGB, resized to
+    ``resize = (width, height)`` when given.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The video file or folder.
+    gray : bool
+    resize : tuple of int or None
+    frame_size : tuple of int
+        ``(width, height)`` of the frames this source yields.
+    native_size : tuple of int
+        ``(width, height)`` of the frames in the file(s).
+    """
+
+    kind = "frames"
+
+    def __init__(self, path: Path, *, gray: bool, resize):
+        self.path = Path(path)
+        self.gray = bool(gray)
+        self.resize = _check_resize(resize)
+        self.native_size: tuple[int, int] = (0, 0)
+        self._sha256: str | None = None
+
+    @property
+    def frame_size(self) -> tuple[int, int]:
+        return self.resize or self.native_size
+
+    @property
+    def n_frames(self) -> int | None:
+        """Number of frames, or ``None`` when the container does not say."""
+        raise NotImplementedError
+
+    def __len__(self) -> int:
+        n = self.n_frames
+        if n is None:
+            raise TypeError(f"{self.path}: the number of frames is not known before reading them")
+        return n
+
+    def __iter__(self) -> Iterator[tuple[int, np.ndarray]]:
+        raise NotImplementedError
+
+    def read(self, index: int) -> np.ndarray:
+        """Frame ``index`` (random access)."""
+        raise NotImplementedError
+
+    def sha256(self) -> str:
+        """SHA-256 (hex) of the input, streamed: the video file, or the sorted image files."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release open files (iteration reopens them)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self) -> str:
+        n = self.n_frames
+        w, h = self.frame_size
+        return (f"{type(self).__name__}({str(self.path)!r}, {'?' if n is None else n} frames, "
+                f"{w}x{h}, gray={self.gray})")
+
+    def _convert(self, img: np.ndarray) -> np.ndarray:
+        """BGR / gray uint8 from OpenCV to the requested output."""
+        if self.gray:
+            if img.ndim == 3:
+                img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        else:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB if img.ndim == 2 else cv2.COLOR_BGR2RGB)
+        if self.resize is not None and (img.shape[1], img.shape[0]) != self.resize:
+            interp = cv2.INTER_AREA if self.resize[0] < img.shape[1] else cv2.INTER_LINEAR
+            img = cv2.resize(img, self.resize, interpolation=interp)
+        return np.ascontiguousarray(img)
+
+    def _index(self, index) -> int:
+        if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)):
+            raise ValueError(f"frame index must be an integer, got {index!r}")
+        index = int(index)
+        n = self.n_frames
+        if index < 0 or (n is not None and index >= n):
+            raise IndexError(f"{self.path}: frame {index} out of range (0..{(n or 0) - 1})")
+        return index
+
+
+class FolderFrames(FrameSource):
+    """Frames from the image files of a folder, in natural name order.
+
+    Every file's size is checked when the source opens (from the file
+    headers); a file of another size than the first is named in the error.
+    """
+
+    kind = "folder"
+
+    def __init__(self, path: Path, *, gray: bool = True, resize=None):
+        super().__init__(path, gray=gray, resize=resize)
+        files = [p for p in self.path.iterdir()
+                 if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")]
+        if not files:
+            raise ValueError(f"{self.path}: folder has no images "
+                             f"({', '.join(IMAGE_SUFFIXES)})")
+        self.files = sorted(files, key=lambda p: natural_key(p.name))
+        self.native_size = self._check_sizes()
+
+    def _size_of(self, file: Path) -> tuple[int, int]:
+        try:
+            from PIL import Image
+
+            with Image.open(file) as im:
+                return im.size
+        except Exception:
+            img = self._decode(file, raw=True)
+            return img.shape[1], img.shape[0]
+
+    def _check_sizes(self) -> tuple[int, int]:
+        first = self._size_of(self.files[0])
+        for file in self.files[1:]:
+            size = self._size_of(file)
+            if size != first:
+                raise ValueError(f"{file}: image is {size[0]}x{size[1]} but {self.files[0].name} "
+                                 f"(the first image) is {first[0]}x{first[1]}; all frames must "
+                                 "have one size")
+        return first
+
+    def _decode(self, file: Path, *, raw: bool = False) -> np.ndarray:
+        try:
+            data = np.fromfile(file, dtype=np.uint8)
+        except OSError as exc:
+            raise ValueError(f"{file}: cannot read the file ({exc.strerror})") from None
+        # Frames are used as the camera recorded them: no EXIF rotation.
+        flag = (cv2.IMREAD_GRAYSCALE if self.gray else cv2.IMREAD_COLOR) | cv2.IMREAD_IGNORE_ORIENTATION
+        img = cv2.imdecode(data, flag) if data.size else None
+        if img is None:
+            raise ValueError(f"{file}: not a readable image")
+        if not raw and (img.shape[1], img.shape[0]) != self.native_size:
+            raise ValueError(f"{file}: image is {img.shape[1]}x{img.shape[0]} but the first image "
+                             f"is {self.native_size[0]}x{self.native_size[1]}")
+        return img
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.files)
+
+    def __iter__(self):
+        for i, file in enumerate(self.files):
+            yield i, self._convert(self._decode(file))
+
+    def read(self, index: int) -> np.ndarray:
+        return self._convert(self._decode(self.files[self._index(index)]))
+
+    def sha256(self) -> str:
+        """SHA-256 over every image file in order: its name, its length, its bytes."""
+        if self._sha256 is None:
+            h = hashlib.sha256()
+            for file in self.files:
+                name = file.name.encode("utf-8")
+                h.update(len(name).to_bytes(8, "little") + name)
+                h.update(file.stat().st_size.to_bytes(8, "little"))
+                with open(file, "rb") as fh:
+                    for block in iter(lambda: fh.read(_HASH_BLOCK), b""):
+                        h.update(block)
+            self._sha256 = h.hexdigest()
+        return self._sha256
+
+
+class VideoFrames(FrameSource):
+    """Frames of a video file, decoded one at a time by ``cv2.VideoCapture``."""
+
+    kind = "video"
+
+    def __init__(self, path: Path, *, gray: bool = True, resize=None):
+        super().__init__(path, gray=gray, resize=resize)
+        cap = self._open()
+        try:
+            ok, frame = cap.read()
+            if not ok or frame is None:
+                raise ValueError(f"{self.path}: video has no frames (empty or unreadable)")
+            self.native_size = (frame.shape[1], frame.shape[0])
+            count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+            fps = float(cap.get(cv2.CAP_PROP_FPS))
+        finally:
+            cap.release()
+        self._count = count if count > 0 else None
+        self.fps = fps if np.isfinite(fps) and fps > 0 else None
+        self._cap = None
+        self._cap_next = 0
+
+    def _open(self) -> cv2.VideoCapture:
+        cap = cv2.VideoCapture(str(self.path))
+        if not cap.isOpened():
+            cap.release()
+            raise ValueError(f"{self.path}: cannot open the video (not a video file, a video "
+                             "without frames, or a codec OpenCV does not have)")
+        return cap
+
+    @property
+    def n_frames(self) -> int | None:
+        """Frame count from the container (``None`` when it does not give one)."""
+        return self._count
+
+    def __iter__(self):
+        cap = self._open()
+        try:
+            i = 0
+            while True:
+                ok, frame = cap.read()
+                if not ok or frame is None:
+                    break
+                yield i, self._convert(frame)
+                i += 1
+        finally:
+            cap.release()
+
+    def read(self, index: int) -> np.ndarray:
+        """Frame ``index``: decoded on from the last read when it follows it, else by seeking."""
+        index = self._index(index)
+        if self._cap is None:
+            self._cap = self._open()
+            self._cap_next = 0
+        if index != self._cap_next:
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+        ok, frame = self._cap.read()
+        if not ok or frame is None:
+            self.close()
+            raise IndexError(f"{self.path}: cannot read frame {index} (past the end of the video?)")
+        self._cap_next = index + 1
+        return self._convert(frame)
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+    def sha256(self) -> str:
+        """SHA-256 of the video file's bytes."""
+        if self._sha256 is None:
+            h = hashlib.sha256()
+            with open(self.path, "rb") as fh:
+                for block in iter(lambda: fh.read(_HASH_BLOCK), b""):
+                    h.update(block)
+            self._sha256 = h.hexdigest()
+        return self._sha256
+
+
+def open_frames(path, *, gray: bool = True, resize=None) -> FrameSource:
+    """Open a video file or an image folder as a stream of frames.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A video file (anything ``cv2.VideoCapture`` reads) or a folder of
+        images (png, jpg, jpeg, bmp, tif, tiff; sorted naturally by name; other
+        files and names starting with "." are skipped).
+    gray : bool, optional
+        Yield ``(H, W)`` uint8 gray frames (default); else ``(H, W, 3)`` RGB.
+    resize : (int, int), optional
+        ``(width, height)`` to resize every frame to.
+
+    Returns
+    -------
+    FrameSource
+        :class:`VideoFrames` or :class:`FolderFrames`.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``path`` does not exist.
+    ValueError
+        Unreadable or empty video, folder without images, images of
+        different sizes (the first offending file is named), bad ``resize``.
+    """
+    path = Path(os.fspath(path))
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such video file or image folder")
+    if path.is_dir():
+        return FolderFrames(path, gray=gray, resize=resize)
+    if path.stat().st_size == 0:
+        raise ValueError(f"{path}: file is empty")
+    return VideoFrames(path, gray=gray, resize=resize)

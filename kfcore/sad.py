@@ -1,0 +1,807 @@
+"""Subblock search by the sum of absolute differences (SAD), eq. (20) of the paper.
+
+Each block of image A (``block_shape = (M, N)``, top-left corner at one of
+``origins``) is compared with every candidate position of the same block in
+image B; the displacement with the lowest SAD wins. Two search domains:
+
+``radius=R``
+    displacements ``(drow, dcol)`` in ``[-R, R]^2`` (the project's default);
+``radius=None``
+    exhaustive: every position of the block inside B, as eq. (20) does.
+
+A candidate counts only when the displaced block lies fully inside B (no
+padding) and, when ``valid_b`` is given, fully inside that mask.
+
+Two methods with one result type, :class:`BlockSearch`:
+
+``method="full"``
+    the exact reference: every candidate's SAD, vectorised with
+    :func:`numpy.lib.stride_tricks.sliding_window_view`.
+``method="fast"``
+    successive elimination (Li & Salari 1995; multilevel bounds as in Gao et
+    al. 2000): the same answer as ``"full"`` with far fewer exact SADs.
+
+Ties: the lowest SAD wins; among equal SADs the candidate first in row-major
+order of ``(drow, dcol)`` (drow ascending, then dcol ascending) wins.
+
+Arithmetic: two uint8 images are compared in integer arithmetic (int16
+differences, integer sums), so the SAD is exact. Otherwise both images are
+compared in float64, and every SAD is one contiguous numpy reduction over the
+block's ``M * N`` differences in row-major order, exactly as
+``np.abs(a_block - b_block).sum()`` computes it: ``"full"``, ``"fast"`` and a
+brute-force loop agree to the last bit.
+
+How ``"fast"`` works
+--------------------
+Split the block into tiles (4 x 4 tiles, i.e. 4 x 4 pixels for 16 x 16
+blocks). By the triangle inequality, for every candidate ::
+
+    LB(d) = sum over tiles |sum_tile A - sum_tile B(d)| <= SAD(d)
+
+and the tile sums of B at every position come from one integral image, so
+``LB`` for all ``(2R + 1)^2`` candidates of all blocks costs 16 vectorised
+array operations (blocks on the fast axis) instead of 256.
+
+1. Seed: the candidate with the lowest bound; its exact SAD is an upper bound
+   ``U`` of the optimum (it usually *is* the optimum on textured blocks).
+2. Eliminate: a candidate with ``LB(d) > U`` cannot win (nor tie), so it is
+   dropped. When many survive (flat blocks), a tighter bound from 2 x 2-pixel
+   tiles prunes them again.
+3. The survivors get their exact SAD; the lowest (first in row-major order
+   among ties) wins.
+
+No candidate that could win is ever dropped, so ``"fast"`` returns exactly
+what ``"full"`` returns, displacement and SAD (float inputs: the pruning keeps
+a margin for the rounding of the integral images). The exhaustive mode first
+solves the radius-8 search (an upper bound), then bounds every position of B
+by whole-block sums, then tile sums, then exact SADs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import numbers
+
+import cv2
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+__all__ = ["BlockSearch", "search_blocks", "candidate_positions_ok", "METHODS"]
+
+METHODS = ("full", "fast")
+
+#: elements of the largest temporary array the kernels create (bounds memory)
+_CHUNK_ELEMENTS = 1 << 22
+#: elements of the temporaries of gathered candidates (kept within the CPU caches)
+_CACHE_ELEMENTS = 1 << 17
+
+
+@dataclass(frozen=True)
+class BlockSearch:
+    """Result of :func:`search_blocks`.
+
+    Attributes
+    ----------
+    displacement : ndarray, (K, 2) int64
+        ``(drow, dcol)``: block ``k`` of A at ``origins[k]`` best matches B at
+        ``origins[k] + displacement[k]``. ``(0, 0)`` when ``valid[k]`` is False.
+    sad : ndarray, (K,) float64
+        Total SAD at the best position (``inf`` when the block had no candidate).
+    valid : ndarray, (K,) bool
+        False when the block had no candidate position.
+    n_candidates : ndarray, (K,) int64
+        Number of candidate positions of the search domain (what the full
+        search evaluates).
+    method : str
+        ``"full"`` or ``"fast"``.
+    radius : int or None
+        Search radius; None = exhaustive.
+    origins : ndarray, (K, 2) int64
+        Top-left corners ``(row, col)`` of the blocks in A.
+    block_shape : tuple of int
+        ``(M, N)``.
+    n_exact : ndarray, (K,) int64
+        Number of candidates whose exact, full-resolution SAD was computed
+        (equals ``n_candidates`` for ``"full"``; the work the fast path kept).
+    """
+
+    displacement: np.ndarray
+    sad: np.ndarray
+    valid: np.ndarray
+    n_candidates: np.ndarray
+    method: str
+    radius: int | None
+    origins: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    block_shape: tuple[int, int] = (0, 0)
+    n_exact: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    def __len__(self) -> int:
+        return int(self.displacement.shape[0])
+
+    @property
+    def matched_origins(self) -> np.ndarray:
+        """``origins + displacement``: top-left corners of the best positions in B."""
+        return self.origins + self.displacement
+
+
+# --------------------------------------------------------------------------- validation
+
+def _check_image(img, name: str) -> np.ndarray:
+    if not isinstance(img, np.ndarray):
+        try:
+            img = np.asarray(img)
+        except Exception as exc:  # pragma: no cover - exotic objects
+            raise ValueError(f"{name} must be a 2-D array, got {type(img).__name__}") from exc
+    if img.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D (gray) image, got ndim={img.ndim} "
+                         f"with shape {img.shape}")
+    if img.size == 0:
+        raise ValueError(f"{name} is empty (shape {img.shape})")
+    if img.dtype not in (np.uint8, np.float32, np.float64):
+        raise ValueError(f"{name} must be uint8, float32 or float64, got dtype {img.dtype}")
+    if img.dtype != np.uint8 and not np.isfinite(img).all():
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return img
+
+
+def _check_block_shape(block_shape, image_shape) -> tuple[int, int]:
+    try:
+        m, n = block_shape
+    except (TypeError, ValueError):
+        raise ValueError(f"block_shape must be a pair (M, N), got {block_shape!r}") from None
+    for v in (m, n):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
+            raise ValueError(f"block_shape must be two integers, got {block_shape!r}")
+    m, n = int(m), int(n)
+    if m < 1 or n < 1:
+        raise ValueError(f"block_shape must be positive, got {(m, n)}")
+    if m > image_shape[0] or n > image_shape[1]:
+        raise ValueError(f"block_shape {(m, n)} is larger than the images {image_shape}")
+    return m, n
+
+
+def _check_origins(origins, image_shape, block) -> np.ndarray:
+    arr = np.asarray(origins)
+    if arr.size == 0:
+        return np.zeros((0, 2), np.int64)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"origins must have shape (K, 2) of (row, col), got {arr.shape}")
+    if arr.dtype.kind not in "iu":
+        if arr.dtype.kind == "f" and np.isfinite(arr).all() and (arr == np.round(arr)).all():
+            arr = arr.astype(np.int64)
+        else:
+            raise ValueError(f"origins must be integers (row, col), got dtype {arr.dtype}")
+    arr = arr.astype(np.int64)
+    h, w = image_shape
+    m, n = block
+    bad = ((arr[:, 0] < 0) | (arr[:, 1] < 0) | (arr[:, 0] > h - m) | (arr[:, 1] > w - n))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"origins out of range: block {k} at (row, col)={tuple(int(v) for v in arr[k])} "
+            f"of shape {block} does not fit inside image_a of shape {image_shape} "
+            f"({int(bad.sum())} block(s) out of range)")
+    return arr
+
+
+def _check_radius(radius) -> int | None:
+    if radius is None:
+        return None
+    if isinstance(radius, (bool, np.bool_)) or not isinstance(radius, numbers.Integral):
+        raise ValueError(f"radius must be a non-negative integer or None (exhaustive), "
+                         f"got {radius!r}")
+    if radius < 0:
+        raise ValueError(f"radius must be >= 0 (or None for exhaustive), got {radius}")
+    return int(radius)
+
+
+def _check_valid_b(valid_b, shape) -> np.ndarray | None:
+    if valid_b is None:
+        return None
+    mask = np.asarray(valid_b)
+    if mask.dtype != np.bool_:
+        raise ValueError(f"valid_b must be a bool mask, got dtype {mask.dtype} "
+                         f"(pass e.g. mask > 0)")
+    if mask.shape != shape:
+        raise ValueError(f"valid_b has shape {mask.shape}, image_b has shape {shape}")
+    return mask
+
+
+def candidate_positions_ok(shape, block_shape, valid_b=None) -> np.ndarray:
+    """Where a block may sit in B: ``ok[r, c]`` is True when the block at ``(r, c)`` fits.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        Shape of B.
+    block_shape : (int, int)
+        ``(M, N)``.
+    valid_b : ndarray of bool, optional
+        Mask of B; a position counts only when the whole block lies inside it.
+
+    Returns
+    -------
+    ndarray of bool, shape ``(H - M + 1, W - N + 1)``
+    """
+    h, w = shape
+    m, n = block_shape
+    if valid_b is None:
+        return np.ones((h - m + 1, w - n + 1), dtype=bool)
+    # count of valid pixels in the block at every position: an un-normalised box filter
+    depth = cv2.CV_16U if m * n <= 65535 else cv2.CV_32S
+    count = cv2.boxFilter(np.ascontiguousarray(valid_b).view(np.uint8), depth, (n, m),
+                          anchor=(0, 0), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    return count[:h - m + 1, :w - n + 1] == m * n
+
+
+def _working_pair(image_a: np.ndarray, image_b: np.ndarray):
+    """Both images in the arithmetic of the comparison: int16 for uint8, else float64."""
+    if image_a.dtype == np.uint8 and image_b.dtype == np.uint8:
+        return image_a.astype(np.int16), image_b.astype(np.int16), np.int64
+    return image_a.astype(np.float64), image_b.astype(np.float64), np.float64
+
+
+# --------------------------------------------------------------------------- public entry
+
+def search_blocks(image_a, image_b, origins, block_shape, *, radius: int | None = 8,
+                  method: str = "fast", valid_b=None) -> BlockSearch:
+    """Find, for each block of A, the displacement into B with the lowest SAD.
+
+    Parameters
+    ----------
+    image_a, image_b : ndarray, (H, W)
+        Gray images of the same shape, uint8 or float32/float64 (finite).
+    origins : array_like, (K, 2) int
+        Top-left corners ``(row, col)`` of the blocks in A; every block must lie
+        fully inside A. ``K`` may be 0.
+    block_shape : (int, int)
+        ``(M, N)``, the block size in rows and columns.
+    radius : int or None, default 8
+        Search radius ``R``: displacements in ``[-R, R]^2``. None searches every
+        position of the block inside B (exhaustive, eq. 20).
+    method : {"fast", "full"}, default "fast"
+        ``"full"`` evaluates every candidate (exact reference); ``"fast"`` see Notes.
+    valid_b : ndarray of bool, (H, W), optional
+        Pixels of B that may be matched; a candidate block must lie fully inside.
+
+    Returns
+    -------
+    BlockSearch
+
+    Raises
+    ------
+    ValueError
+        Wrong ndim, empty image, shape mismatch, unsupported dtype, NaN/inf,
+        origins of the wrong shape or out of range, negative radius, block
+        larger than the image, unknown method, bad ``valid_b``.
+
+    Notes
+    -----
+    Candidates are scanned drow ascending, then dcol ascending; the first
+    lowest SAD wins. ``"fast"`` is a successive-elimination search: lower
+    bounds of the SAD from sums over tiles of the block (integral images, the
+    triangle inequality ``|sum a - sum b| <= sum |a - b|``) discard every
+    candidate that cannot beat the exact SAD of the candidate with the lowest
+    bound; only the survivors get their exact SAD. It is exact, not a
+    heuristic: it returns what ``"full"`` returns (see :mod:`kfcore.sad`).
+    ``n_exact`` of the result counts the exact SADs it computed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.random.default_rng(0).integers(0, 256, (40, 40)).astype(np.uint8)
+    >>> b = np.roll(a, (2, -3), axis=(0, 1))
+    >>> found = search_blocks(a, b, [[10, 10], [20, 16]], (8, 8), radius=4)
+    >>> found.displacement.tolist(), found.sad.tolist()
+    ([[2, -3], [2, -3]], [0.0, 0.0])
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    image_a = _check_image(image_a, "image_a")
+    image_b = _check_image(image_b, "image_b")
+    if image_a.shape != image_b.shape:
+        raise ValueError(f"image_a has shape {image_a.shape}, image_b has shape "
+                         f"{image_b.shape}; they must be the same")
+    block = _check_block_shape(block_shape, image_a.shape)
+    org = _check_origins(origins, image_a.shape, block)
+    radius = _check_radius(radius)
+    mask = _check_valid_b(valid_b, image_b.shape)
+
+    if org.shape[0] == 0:
+        empty = np.zeros(0, np.int64)
+        return BlockSearch(np.zeros((0, 2), np.int64), np.zeros(0, np.float64),
+                           np.zeros(0, bool), empty, method, radius, org, block, empty.copy())
+    ok = candidate_positions_ok(image_b.shape, block, mask)
+    if method == "full":
+        if radius is None:
+            disp, sad, nc = _full_exhaustive(image_a, image_b, org, block, ok)
+        else:
+            disp, sad, nc = _full_radius(image_a, image_b, org, block, radius, ok)
+        n_exact = nc.copy()
+    else:
+        disp, sad, nc, n_exact = _fast_search(image_a, image_b, org, block, radius, ok)
+    valid = np.isfinite(sad)
+    disp[~valid] = 0
+    return BlockSearch(disp, sad, valid, nc, method, radius, org, block, n_exact)
+
+
+# --------------------------------------------------------------------------- full search
+
+def _argmin_masked(sad: np.ndarray, allowed: np.ndarray, big):
+    """Row-major first argmin of ``sad`` (Kc, C) over ``allowed``; (index, value, count)."""
+    sad = np.where(allowed, sad, big)
+    idx = np.argmin(sad, axis=1)
+    best = np.take_along_axis(sad, idx[:, None], axis=1)[:, 0]
+    return idx, best, allowed.sum(axis=1)
+
+
+def _sum_dtype(acc, block):
+    """int32 sums when they cannot overflow (uint8 data), else the accumulator type."""
+    if acc is np.int64 and 255 * block[0] * block[1] < 2**31:
+        return np.int32
+    return acc
+
+
+def _exact_sads(ablk, wins, offsets, block, acc):
+    """Exact SAD of each block against candidate views of its window.
+
+    ``ablk`` (Kc, M, N); ``wins`` (Kc, M + e, N + e); ``offsets`` the (row, col)
+    of each candidate inside the window. Returns (Kc, len(offsets)).
+    """
+    m, n = block
+    dt = _sum_dtype(acc, block)
+    out = np.empty((ablk.shape[0], len(offsets)), dt)
+    tmp = np.empty_like(ablk)
+    flat = tmp.reshape(tmp.shape[0], m * n)     # one contiguous reduction per block
+    for c, (i, j) in enumerate(offsets):
+        np.subtract(wins[:, i:i + m, j:j + n], ablk, out=tmp)
+        np.abs(tmp, out=tmp)
+        flat.sum(axis=1, dtype=dt, out=out[:, c])
+    return out
+
+
+def _full_radius(image_a, image_b, org, block, radius, ok):
+    a, b, acc = _working_pair(image_a, image_b)
+    m, n = block
+    r = radius
+    side = 2 * r + 1
+    k_total = org.shape[0]
+    b_pad = np.pad(b, r)
+    ok_pad = np.pad(ok, r, constant_values=False)
+    blocks_a = sliding_window_view(a, (m, n))
+    windows_b = sliding_window_view(b_pad, (m + 2 * r, n + 2 * r))
+    windows_ok = sliding_window_view(ok_pad, (side, side))
+    offsets = [(i, j) for i in range(side) for j in range(side)]
+    big = np.iinfo(np.int64).max if acc is np.int64 else np.inf
+
+    disp = np.zeros((k_total, 2), np.int64)
+    sad_out = np.full(k_total, np.inf)
+    n_cand = np.zeros(k_total, np.int64)
+    chunk = max(1, _CHUNK_ELEMENTS // (4 * (m + 2 * r) * (n + 2 * r)))
+    for s in range(0, k_total, chunk):
+        rows, cols = org[s:s + chunk, 0], org[s:s + chunk, 1]
+        sad = _exact_sads(blocks_a[rows, cols], windows_b[rows, cols], offsets, block, acc)
+        allowed = windows_ok[rows, cols].reshape(len(rows), -1)
+        idx, best, count = _argmin_masked(sad.astype(acc, copy=False), allowed, big)
+        disp[s:s + chunk, 0] = idx // side - r
+        disp[s:s + chunk, 1] = idx % side - r
+        sad_out[s:s + chunk] = np.where(count > 0, best.astype(np.float64), np.inf)
+        n_cand[s:s + chunk] = count
+    return disp, sad_out, n_cand
+
+
+def _full_exhaustive(image_a, image_b, org, block, ok):
+    a, b, acc = _working_pair(image_a, image_b)
+    m, n = block
+    p, q = ok.shape
+    blocks_a = sliding_window_view(a, (m, n))
+    cand_b = sliding_window_view(b, (m, n))                      # (P, Q, M, N)
+    n_ok = int(ok.sum())
+    k_total = org.shape[0]
+    disp = np.zeros((k_total, 2), np.int64)
+    sad_out = np.full(k_total, np.inf)
+    n_cand = np.full(k_total, n_ok, np.int64)
+    if n_ok == 0:
+        return disp, sad_out, n_cand
+    big = np.iinfo(np.int64).max if acc is np.int64 else np.inf
+    rows_per_chunk = max(1, _CHUNK_ELEMENTS // (q * m * n))
+    for k in range(k_total):
+        ablk = blocks_a[org[k, 0], org[k, 1]]
+        best_val, best_pos = big, -1
+        for r0 in range(0, p, rows_per_chunk):
+            view = cand_b[r0:r0 + rows_per_chunk]
+            diff = np.empty(view.shape, a.dtype)        # C order: one contiguous sum per block
+            np.subtract(view, ablk, out=diff)
+            np.abs(diff, out=diff)
+            sad = diff.reshape(diff.shape[0], q, m * n).sum(axis=-1, dtype=acc)
+            sad = np.where(ok[r0:r0 + rows_per_chunk], sad, big).ravel()
+            i = int(np.argmin(sad))
+            if sad[i] < best_val:                 # strict: earlier chunks win ties
+                best_val, best_pos = sad[i], r0 * q + i
+        if best_pos >= 0 and (acc is not np.int64 or best_val != big):
+            disp[k] = (best_pos // q - org[k, 0], best_pos % q - org[k, 1])
+            sad_out[k] = float(best_val)
+    return disp, sad_out, n_cand
+
+
+# --------------------------------------------------------------------------- fast search
+
+def _fast_search(image_a, image_b, org, block, radius, ok):
+    arith = _Arithmetic(image_a, image_b, block, org)
+    if radius is None:
+        return _fast_exhaustive(arith, org, ok)
+    return _fast_radius(arith, org, radius, ok)
+
+
+class _Arithmetic:
+    """Working copies, integral images and dtypes of one fast search.
+
+    uint8 pairs: int16 differences; SADs summed in uint16 when ``255 * M * N``
+    fits (exact: every term is a non-negative int16), else int32/int64.
+    Anything else: float64 throughout.
+    """
+
+    def __init__(self, image_a, image_b, block, org):
+        self.block = block
+        m, n = block
+        self.integer = image_a.dtype == np.uint8 and image_b.dtype == np.uint8
+        if self.integer:
+            self.a, self.b = image_a.astype(np.int16), image_b.astype(np.int16)
+            big_image = 255 * image_a.size >= 2**31
+            self.ia = self._integral_int(image_a, big_image)
+            self.ib = self._integral_int(image_b, big_image)
+            peak = 255 * m * n
+            self.sad_dtype = (np.uint16 if peak <= 65535 else
+                              np.int32 if peak < 2**31 else np.int64)
+            self.tol = 0
+        else:
+            self.a, self.b = image_a.astype(np.float64), image_b.astype(np.float64)
+            self.ia = cv2.integral(self.a, sdepth=cv2.CV_64F)
+            self.ib = cv2.integral(self.b, sdepth=cv2.CV_64F)
+            self.sad_dtype = np.float64
+            # Rounding: every integral value, tile sum and block SAD is a sum of at most
+            # H * W terms of |value| <= scale in total, so its error is below
+            # (H + W + M * N) * eps * scale (sequential sums); the bounds add up to
+            # M * N tile sums. Pruning keeps candidates within this margin.
+            scale = max(1.0, float(np.abs(self.a).sum()), float(np.abs(self.b).sum()))
+            self.tol = (8 * m * n * (sum(image_a.shape) + m * n + 4)
+                        * np.finfo(float).eps * scale)
+        self._maps_b = {}
+        self.blocks_b = sliding_window_view(self.b, block)
+        #: the blocks of A, (K, M, N), gathered once
+        self.blocks_a = sliding_window_view(self.a, block)[org[:, 0], org[:, 1]]
+
+    @staticmethod
+    def _integral_int(img, big_image):
+        if big_image:
+            out = np.zeros((img.shape[0] + 1, img.shape[1] + 1), np.int64)
+            np.cumsum(np.cumsum(img, axis=0, dtype=np.int64), axis=1, out=out[1:, 1:])
+            return out
+        return cv2.integral(img, sdepth=cv2.CV_32S)
+
+    def tile_map_b(self, h, w):
+        """:meth:`box_sums` of B for tiles of ``h x w`` (computed once per search)."""
+        key = (h, w)
+        if key not in self._maps_b:
+            self._maps_b[key] = self.box_sums(self.ib, h, w)
+        return self._maps_b[key]
+
+    def padded_tile_map_b(self, h, w, pad):
+        """:meth:`tile_map_b` padded with zeros: ``pad = ((top, bottom), (left, right))``."""
+        key = (h, w, pad)
+        if key not in self._maps_b:
+            self._maps_b[key] = np.pad(self.tile_map_b(h, w), pad)
+        return self._maps_b[key]
+
+    def box_sums(self, integral, h, w):
+        """``out[y, x] = sum img[y:y+h, x:x+w]`` at every position, in a compact dtype."""
+        out = (integral[h:, w:] - integral[:-h, w:]) - (integral[h:, :-w] - integral[:-h, :-w])
+        if self.integer and 255 * h * w <= 32767:
+            return out.astype(np.int16)
+        return out
+
+    def exact(self, kk, rows, cols):
+        """Exact SAD of block ``kk`` of A against B at (rows, cols); same sums as "full"."""
+        m, n = self.block
+        out = np.empty(len(kk), self.sad_dtype)
+        step = max(1, _CACHE_ELEMENTS // (m * n))
+        for s in range(0, len(kk), step):
+            sl = slice(s, s + step)
+            k = kk[sl]
+            diff = self.blocks_b[rows[sl], cols[sl]] - self.blocks_a[k]
+            np.abs(diff, out=diff)
+            flat = diff.reshape(len(k), m * n)
+            if self.sad_dtype is np.uint16:
+                flat = flat.view(np.uint16)
+            flat.sum(axis=1, dtype=self.sad_dtype, out=out[sl])
+        return out
+
+
+def _axis_tiles(length: int, parts: int) -> list[tuple[int, int, int]]:
+    """Uniform runs covering ``range(length)``: [(offset, size, count), ...]."""
+    parts = min(parts, length)
+    size = length // parts
+    runs = [(0, size, parts)]
+    if length - size * parts:
+        runs.append((size * parts, length - size * parts, 1))
+    return runs
+
+
+class _TileBounds:
+    """Lower bounds of the SAD from sums over a partition of the block into tiles.
+
+    For a block split into tiles ``T``, ``sum_T |sum_T a - sum_T b| <= SAD(a, b)``
+    (triangle inequality). The tile sums of every position come from one
+    integral image per image; each group of equal tiles is read with one
+    strided view.
+    """
+
+    def __init__(self, arith: _Arithmetic, org, parts):
+        m, n = arith.block
+        self.arith = arith
+        self.groups = []            # (oi, hi, ni, oj, wj, nj, map_b, sums_a (ni, nj, K))
+        self.sums_a_by_block = []   # the same sums of A, block-major (K, ni, nj)
+        for oi, hi, ni in _axis_tiles(m, parts):
+            for oj, wj, nj in _axis_tiles(n, parts):
+                map_b = arith.tile_map_b(hi, wj)
+                sums_a = self._sums_at(arith.ia, org[:, 0] + oi, org[:, 1] + oj, hi, ni, wj, nj)
+                if map_b.dtype == np.int16:
+                    sums_a = sums_a.astype(np.int16)
+                self.groups.append((oi, hi, ni, oj, wj, nj, map_b,
+                                    np.ascontiguousarray(sums_a.transpose(1, 2, 0))))
+                self.sums_a_by_block.append(np.ascontiguousarray(sums_a))   # (K, ni, nj)
+        self.narrow = arith.integer and all(g[6].dtype == np.int16 for g in self.groups)
+        if self.narrow and arith.sad_dtype is np.uint16:
+            self.diff_dtype, self.lb_dtype = np.int16, np.uint16
+        elif arith.integer:
+            self.diff_dtype = self.lb_dtype = np.int64
+        else:
+            self.diff_dtype = self.lb_dtype = np.float64
+
+    @staticmethod
+    def _sums_at(integral, rows, cols, hi, ni, wj, nj):
+        """Tile sums (K, ni, nj) of the blocks whose first tile is at (rows, cols)."""
+        s0, s1 = integral.strides
+        shape = (integral.shape[0] - ni * hi, integral.shape[1] - nj * wj, ni + 1, nj + 1)
+        corners = np.lib.stride_tricks.as_strided(
+            integral, shape, (s0, s1, hi * s0, wj * s1), writeable=False)[rows, cols]
+        return (corners[:, 1:, 1:] - corners[:, :-1, 1:]) - (corners[:, 1:, :-1]
+                                                             - corners[:, :-1, :-1])
+
+    @staticmethod
+    def _tiles_at(map_, hi, ni, wj, nj):
+        """View ``(Y, X, ni, nj)``: the ni x nj tile sums of a block whose first tile is at (Y, X)."""
+        s0, s1 = map_.strides
+        shape = (map_.shape[0] - (ni - 1) * hi, map_.shape[1] - (nj - 1) * wj, ni, nj)
+        return np.lib.stride_tricks.as_strided(map_, shape, (s0, s1, hi * s0, wj * s1),
+                                               writeable=False)
+
+    def window(self, org, radius):
+        """Bounds of every displacement in [-R, R]^2, candidate-major: (2R+1, 2R+1, K)."""
+        m, n = self.arith.block
+        side = 2 * radius + 1
+        k = org.shape[0]
+        lb = np.zeros((side, side, k), self.lb_dtype)
+        tmp = np.empty((side, side, k), self.diff_dtype)
+        add = tmp.view(np.uint16) if self.lb_dtype is np.uint16 else tmp
+        for oi, hi, ni, oj, wj, nj, map_b, sums_a in self.groups:
+            span_r, span_c = (ni - 1) * hi + side, (nj - 1) * wj + side
+            pad = self.arith.padded_tile_map_b(hi, wj, ((radius, radius + m), (radius, radius + n)))
+            win = sliding_window_view(pad, (span_r, span_c))[org[:, 0] + oi, org[:, 1] + oj]
+            win = np.ascontiguousarray(win.transpose(1, 2, 0))
+            for i in range(ni):
+                for j in range(nj):
+                    view = win[i * hi:i * hi + side, j * wj:j * wj + side]
+                    np.subtract(view, sums_a[i, j], out=tmp, casting="unsafe")
+                    np.abs(tmp, out=tmp)
+                    np.add(lb, add, out=lb)
+        return lb
+
+    def dense(self, ks, shape):
+        """Bounds of every position ``(P, Q) = shape`` of B for blocks ``ks``: (len(ks), P, Q)."""
+        p, q = shape
+        lb = np.zeros((len(ks), p, q), self.lb_dtype)
+        tmp = np.empty((len(ks), p, q), self.diff_dtype)
+        add = tmp.view(np.uint16) if self.lb_dtype is np.uint16 else tmp
+        for oi, hi, ni, oj, wj, nj, map_b, sums_a in self.groups:
+            for i in range(ni):
+                for j in range(nj):
+                    y, x = oi + i * hi, oj + j * wj
+                    np.subtract(map_b[None, y:y + p, x:x + q], sums_a[i, j, ks, None, None],
+                                out=tmp, casting="unsafe")
+                    np.abs(tmp, out=tmp)
+                    np.add(lb, add, out=lb)
+        return lb
+
+    def at(self, kk, rows, cols):
+        """Bounds of single candidates: block ``kk`` with its block at (rows, cols) of B."""
+        lb = np.zeros(len(kk), self.lb_dtype)
+        step = max(1, _CACHE_ELEMENTS // max(ni * nj for _, _, ni, _, _, nj, _, _ in self.groups))
+        for (oi, hi, ni, oj, wj, nj, map_b, _), sums_a in zip(self.groups, self.sums_a_by_block):
+            tiles_b = self._tiles_at(map_b, hi, ni, wj, nj)
+            for s in range(0, len(kk), step):
+                sl = slice(s, s + step)
+                vb = tiles_b[rows[sl] + oi, cols[sl] + oj].astype(self.diff_dtype, copy=False)
+                np.subtract(vb, sums_a[kk[sl]], out=vb, casting="unsafe")      # (S, ni, nj)
+                np.abs(vb, out=vb)
+                flat = vb.reshape(len(vb), -1)
+                if self.lb_dtype is np.uint16:
+                    flat = flat.view(np.uint16)
+                lb[sl] += flat.sum(axis=1, dtype=self.lb_dtype)
+        return lb
+
+
+def _pick_best(n_blocks, kk, cc, val):
+    """Per block, the lowest value; among equal values the lowest candidate index."""
+    best_v = np.full(n_blocks, np.inf)
+    np.minimum.at(best_v, kk, val.astype(np.float64))      # exact: SADs are < 2**53
+    tie = val == best_v[kk]
+    best_c = np.full(n_blocks, np.iinfo(np.int64).max)
+    np.minimum.at(best_c, kk[tie], cc[tie].astype(np.int64))
+    best_c[~np.isfinite(best_v)] = 0
+    return best_c, best_v
+
+
+def _eliminate(arith, blocks, kk, rows, cols, upper, levels):
+    """Successive elimination of candidates (kk, rows, cols) against ``upper`` per block.
+
+    ``kk`` index ``upper`` and the bounds' blocks; ``blocks[kk]`` are the blocks of A.
+    """
+    for bounds in levels:
+        if not len(kk):
+            break
+        lb = bounds.at(kk, rows, cols)
+        keep = lb <= upper[kk] + arith.tol
+        kk, rows, cols = kk[keep], rows[keep], cols[keep]
+    return kk, rows, cols, arith.exact(blocks[kk], rows, cols)
+
+
+#: survivors per block of the coarse bound above which the fine (2x2 tiles) bound is used
+_FINE_BOUND_MIN = 6
+
+
+def _allowed_window(ok, org, radius):
+    """``allowed[(dr + R) * (2R + 1) + dc + R, k]``: candidate (dr, dc) of block k is legal."""
+    side = 2 * radius + 1
+    k_total = org.shape[0]
+    p, q = ok.shape
+    d = np.arange(-radius, radius + 1)
+    if ok.all():
+        row_ok = (org[None, :, 0] + d[:, None] >= 0) & (org[None, :, 0] + d[:, None] < p)
+        col_ok = (org[None, :, 1] + d[:, None] >= 0) & (org[None, :, 1] + d[:, None] < q)
+        return (row_ok[:, None, :] & col_ok[None, :, :]).reshape(side * side, k_total)
+    ok_pad = np.pad(ok, radius, constant_values=False)
+    allowed = sliding_window_view(ok_pad, (side, side))[org[:, 0], org[:, 1]]
+    return np.ascontiguousarray(allowed.reshape(k_total, -1).T)
+
+
+def _threshold(upper, dtype, arith):
+    """Largest bound a candidate may have and still win, in the bound's own dtype.
+
+    Integers compare exactly (SADs of uint8 blocks fit the bound's type);
+    floats keep the rounding margin of the integral images.
+    """
+    if not arith.integer:
+        return upper + arith.tol
+    info = np.iinfo(dtype)
+    return np.clip(upper, 0, info.max).astype(dtype)
+
+
+#: blocks searched together by the fast radius search (temporaries stay in the caches)
+_BLOCKS_PER_CHUNK = 256
+
+
+def _fast_radius(arith, org, radius, ok):
+    k_total = org.shape[0]
+    disp = np.zeros((k_total, 2), np.int64)
+    sad = np.full(k_total, np.inf)
+    n_cand = np.zeros(k_total, np.int64)
+    n_exact = np.zeros(k_total, np.int64)
+    for s in range(0, k_total, _BLOCKS_PER_CHUNK):
+        blocks = np.arange(s, min(s + _BLOCKS_PER_CHUNK, k_total))
+        disp[blocks], sad[blocks], n_cand[blocks], n_exact[blocks] = _fast_radius_chunk(
+            arith, blocks, org[blocks], radius, ok)
+    return disp, sad, n_cand, n_exact
+
+
+def _fast_radius_chunk(arith, blocks, org, radius, ok):
+    """The fast radius search of ``blocks`` (indices into ``arith``) at ``org``."""
+    r = radius
+    side = 2 * r + 1
+    k_total = org.shape[0]
+    ks = np.arange(k_total)
+
+    coarse = _TileBounds(arith, org, 4)
+    lb = coarse.window(org, r).reshape(side * side, k_total)
+    allowed = _allowed_window(ok, org, r)                                  # (C, K)
+    n_cand = allowed.sum(axis=0).astype(np.int64)
+    if not allowed.all():
+        lb[~allowed] = np.inf if lb.dtype == np.float64 else np.iinfo(lb.dtype).max
+
+    # 1. the exact SAD at the lowest bound is an upper bound of the optimum
+    seed = np.argmin(lb, axis=0)
+    has = n_cand > 0
+    seed_k = ks[has]
+    seed_c = seed[has]
+    seed_rows = org[seed_k, 0] + seed_c // side - r
+    seed_cols = org[seed_k, 1] + seed_c % side - r
+    seed_val = arith.exact(blocks[seed_k], seed_rows, seed_cols)
+    upper = np.full(k_total, -1.0)
+    upper[seed_k] = seed_val
+
+    # 2. successive elimination: coarse bound (all candidates), fine bound, exact
+    threshold = _threshold(upper, lb.dtype, arith)
+    threshold[~has] = 0                  # no candidate: lb is "big" everywhere, nothing kept
+    rest = lb <= threshold[None, :]
+    rest &= allowed
+    rest[seed_c, seed_k] = False
+    found_k, found_c, found_v = [seed_k], [seed_c], [seed_val]
+
+    cc, kk = np.divmod(np.flatnonzero(rest), k_total)
+    rows = org[kk, 0] + cc // side - r
+    cols = org[kk, 1] + cc % side - r
+    # the tighter bound pays for its set-up only when many candidates survive
+    levels = [_TileBounds(arith, org, 8)] if len(kk) > _FINE_BOUND_MIN * k_total else []
+    kk, rows, cols, vals = _eliminate(arith, blocks, kk, rows, cols, upper, levels)
+    found_k.append(kk)
+    found_c.append((rows - org[kk, 0] + r) * side + (cols - org[kk, 1] + r))
+    found_v.append(vals)
+
+    all_k = np.concatenate(found_k)
+    best_c, best_v = _pick_best(k_total, all_k, np.concatenate(found_c),
+                                np.concatenate(found_v))
+    disp = np.stack([best_c // side - r, best_c % side - r], axis=1).astype(np.int64)
+    n_exact = np.bincount(all_k, minlength=k_total).astype(np.int64)
+    return disp, np.where(has, best_v, np.inf), n_cand, n_exact
+
+
+def _fast_exhaustive(arith, org, ok):
+    m, n = arith.block
+    k_total = org.shape[0]
+    q = ok.shape[1]
+    positions = np.flatnonzero(ok)                       # row-major = candidate order
+    n_cand = np.full(k_total, positions.size, np.int64)
+    if positions.size == 0:
+        return (np.zeros((k_total, 2), np.int64), np.full(k_total, np.inf), n_cand,
+                np.zeros(k_total, np.int64))
+
+    # 1. upper bound: the exact optimum within a small radius (the likely answer)
+    local_r = int(min(8, max(ok.shape)))
+    local_disp, upper, _, n_exact = _fast_radius(arith, org, local_r, ok)
+    local_k = np.flatnonzero(np.isfinite(upper))
+    local_c = ((org[local_k, 0] + local_disp[local_k, 0]) * q
+               + org[local_k, 1] + local_disp[local_k, 1])
+    local_v = upper[local_k].astype(arith.sad_dtype)
+    lonely = ~np.isfinite(upper)                         # no candidate near the block
+    if lonely.any():                                     # any position gives an upper bound
+        kl = np.flatnonzero(lonely)
+        p0 = np.full(kl.size, positions[0])
+        upper[kl] = arith.exact(kl, p0 // q, p0 % q)
+
+    # 2. tile bounds of every position of B, a finer bound, then exact on survivors
+    coarse, fine = _TileBounds(arith, org, 4), _TileBounds(arith, org, 8)
+    blocked = ~ok
+    found_k, found_c, found_v = [], [], []
+    step = max(1, _CHUNK_ELEMENTS // ok.size)
+    for s in range(0, k_total, step):
+        ks = np.arange(s, min(s + step, k_total))
+        lb = coarse.dense(ks, ok.shape)
+        keep = lb <= _threshold(upper[ks], lb.dtype, arith)[:, None, None]
+        keep &= ~blocked[None]
+        for j, k in enumerate(ks):    # the local search settled every candidate near k
+            r0, c0 = max(org[k, 0] - local_r, 0), max(org[k, 1] - local_r, 0)
+            keep[j, r0:org[k, 0] + local_r + 1, c0:org[k, 1] + local_r + 1] = False
+        kk, pos = np.divmod(np.flatnonzero(keep), ok.size)
+        kk = ks[kk]
+        kk, rows, cols, vals = _eliminate(arith, np.arange(k_total), kk, pos // q, pos % q,
+                                          upper, [fine])
+        found_k.append(kk)
+        found_c.append(rows * q + cols)
+        found_v.append(vals)
+    kk = np.concatenate(found_k)
+    best_c, best_v = _pick_best(k_total, np.concatenate([local_k, kk]),
+                                np.concatenate([local_c] + found_c),
+                                np.concatenate([local_v] + found_v))
+    disp = np.stack([best_c // q - org[:, 0], best_c % q - org[:, 1]], axis=1).astype(np.int64)
+    n_exact += np.bincount(kk, minlength=k_total)
+    return disp, best_v, n_cand, n_exact

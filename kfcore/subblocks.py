@@ -1,0 +1,239 @@
+"""Stage 5: subblock rebuild (eq. 20) — blocks of warped A matched into B by SAD.
+
+A fixed grid of ``M x N`` blocks (centred on the image, in B's frame) covers
+the frame. A block takes part when it lies fully inside the overlap mask and is
+textured (intensity standard deviation of warped A >= ``texture_threshold``);
+:func:`kfcore.sad.search_blocks` then finds its displacement into B, searching
+only positions fully inside the overlap (B's overlap region ``B_L`` of eq. 20),
+within ``search_radius`` (or exhaustively). Placing every searched block at its
+matched position gives the rebuilt overlap region of A.
+
+Each block gets a status: ``"excluded"`` here (with ``excluded_reason``
+``"outside"``, ``"flat"`` or ``"no candidate"``) or ``"searched"``;
+:func:`kfcore.mismatch.classify_blocks` turns ``"searched"`` into
+``"matched"`` / ``"mismatched"``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import functools
+
+import cv2
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+from kfcore.overlap import Overlap
+from kfcore.sad import search_blocks
+
+__all__ = ["Subblocks", "block_grid", "rebuild_subblocks", "gather_blocks", "STATUSES"]
+
+STATUSES = ("matched", "mismatched", "excluded", "searched")
+
+
+@dataclass(frozen=True, eq=False)
+class Subblocks:
+    """Per-block results over the grid (``K = rows * cols`` blocks, row-major).
+
+    Attributes
+    ----------
+    grid_shape : (int, int)
+        Number of block rows and columns.
+    block_shape : (int, int)
+        ``(M, N)`` pixels.
+    origins : ndarray, (K, 2) int64
+        Top-left corner ``(row, col)`` of each block in B's frame (warped A).
+    displacement : ndarray, (K, 2) int64
+        ``(drow, dcol)``: the block matches B at ``origins + displacement``
+        (0 when not searched).
+    sad : ndarray, (K,) float64
+        SAD at the match (``inf`` when not searched).
+    texture : ndarray, (K,) float64
+        Standard deviation of warped A (rounded to uint8) over the block (gray levels).
+    inside : ndarray, (K,) bool
+        Block fully inside the overlap mask.
+    searched : ndarray, (K,) bool
+        A displacement was found (inside, textured, with a candidate).
+    status : ndarray, (K,) str
+        ``"matched"``, ``"mismatched"``, ``"excluded"`` (or ``"searched"`` before
+        :func:`kfcore.mismatch.classify_blocks`).
+    excluded_reason : ndarray, (K,) str
+        ``"outside"``, ``"flat"``, ``"no candidate"`` or ``""``.
+    threshold : ndarray, (K, 2) float64
+        Eq. (22) threshold ``(rows, cols)`` of each block (NaN before classification).
+    radius : int or None
+        Search radius used (None = exhaustive).
+    method : str
+        SAD method used.
+    """
+
+    grid_shape: tuple[int, int]
+    block_shape: tuple[int, int]
+    origins: np.ndarray
+    displacement: np.ndarray
+    sad: np.ndarray
+    texture: np.ndarray
+    inside: np.ndarray
+    searched: np.ndarray
+    status: np.ndarray
+    excluded_reason: np.ndarray
+    threshold: np.ndarray
+    radius: int | None
+    method: str
+
+    def __len__(self) -> int:
+        return int(self.origins.shape[0])
+
+    @property
+    def matched(self) -> np.ndarray:
+        return self.status == "matched"
+
+    @property
+    def mismatched(self) -> np.ndarray:
+        return self.status == "mismatched"
+
+    @property
+    def excluded(self) -> np.ndarray:
+        return self.status == "excluded"
+
+    @property
+    def n_matched(self) -> int:
+        return int(self.matched.sum())
+
+    @property
+    def centres(self) -> np.ndarray:
+        """``(u, v)`` pixel centre of each block (at its grid position), shape (K, 2)."""
+        m, n = self.block_shape
+        return np.column_stack([self.origins[:, 1] + (n - 1) / 2.0,
+                                self.origins[:, 0] + (m - 1) / 2.0])
+
+    def count(self, status: str) -> int:
+        return int((self.status == status).sum())
+
+
+def block_grid(shape: tuple[int, int], block_shape: tuple[int, int]) -> tuple[np.ndarray,
+                                                                              tuple[int, int]]:
+    """Origins ``(K, 2)`` of a grid of blocks centred on an image, and the grid shape.
+
+    The origins array is shared between calls with the same sizes (read-only).
+
+    Raises
+    ------
+    ValueError
+        When the block is larger than the image.
+    """
+    return _block_grid((int(shape[0]), int(shape[1])), (int(block_shape[0]), int(block_shape[1])))
+
+
+@functools.lru_cache(maxsize=32)
+def _block_grid(shape, block_shape):
+    h, w = shape
+    m, n = block_shape
+    rows, cols = h // m, w // n
+    if rows == 0 or cols == 0:
+        raise ValueError(f"block_shape {block_shape} is larger than the working image {shape}")
+    r0, c0 = (h - rows * m) // 2, (w - cols * n) // 2
+    rr, cc = np.meshgrid(r0 + m * np.arange(rows), c0 + n * np.arange(cols), indexing="ij")
+    origins = np.column_stack([rr.ravel(), cc.ravel()]).astype(np.int64)
+    origins.flags.writeable = False
+    return origins, (rows, cols)
+
+
+def gather_blocks(image: np.ndarray, origins: np.ndarray, block_shape) -> np.ndarray:
+    """Pixels of the blocks at ``origins`` as a ``(K, M, N)`` array (a copy; no Python loop)."""
+    windows = sliding_window_view(image, tuple(int(v) for v in block_shape))
+    return windows[origins[:, 0], origins[:, 1]]
+
+
+def _as_uint8(image: np.ndarray) -> np.ndarray:
+    if image.dtype == np.uint8:
+        return image
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+
+
+def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16, 16),
+                      search_radius: int | None = 8, sad_method: str = "fast",
+                      texture_threshold: float = 4.0) -> tuple[Subblocks, np.ndarray, np.ndarray]:
+    """Match the blocks of A's overlap region into B's, and rebuild A's overlap.
+
+    Parameters
+    ----------
+    overlap : Overlap
+        Warped A and the overlap mask (B's frame).
+    image_b : ndarray, (H, W)
+        B's gray working image.
+    block_shape : (int, int)
+        ``(M, N)``.
+    search_radius : int or None
+        SAD search radius (None = exhaustive over the overlap).
+    sad_method : {"fast", "full"}
+        :func:`kfcore.sad.search_blocks` method.
+    texture_threshold : float
+        Blocks with a smaller intensity standard deviation are flat (excluded).
+
+    Returns
+    -------
+    blocks : Subblocks
+        Status ``"searched"`` or ``"excluded"``.
+    rebuilt_a : ndarray, (H, W) float32
+        Every searched block of warped A placed at its matched position in B's
+        frame (0 elsewhere; later blocks overwrite earlier ones where they overlap).
+    rebuilt_mask : ndarray, (H, W) bool
+        Pixels of ``rebuilt_a`` covered by a placed block.
+    """
+    warped, mask = overlap.warped_a, overlap.mask
+    if image_b.shape != warped.shape:
+        raise ValueError(f"image_b has shape {image_b.shape}, warped A has {warped.shape}")
+    block = (int(block_shape[0]), int(block_shape[1]))
+    origins, grid = block_grid(warped.shape, block)
+    k = origins.shape[0]
+    m, n = block
+    r, c = origins[:, 0], origins[:, 1]
+
+    def box(table):
+        return table[r + m, c + n] - table[r, c + n] - table[r + m, c] + table[r, c]
+
+    outside = cv2.integral((~mask).view(np.uint8))
+    inside = box(outside) == 0
+    a8 = _as_uint8(warped)
+    s1, s2 = cv2.integral2(a8, sdepth=cv2.CV_64F, sqdepth=cv2.CV_64F)
+    area = float(m * n)
+    mean = box(s1) / area
+    texture = np.sqrt(np.maximum(box(s2) / area - mean * mean, 0.0))
+    flat = texture < texture_threshold
+    todo = inside & ~flat
+
+    displacement = np.zeros((k, 2), dtype=np.int64)
+    sad = np.full(k, np.inf)
+    searched = np.zeros(k, dtype=bool)
+    idx = np.flatnonzero(todo)
+    b8 = _as_uint8(image_b)
+    if idx.size:
+        found = search_blocks(a8, b8, origins[idx], block, radius=search_radius,
+                              method=sad_method, valid_b=mask)
+        displacement[idx] = found.displacement
+        sad[idx] = found.sad
+        searched[idx] = found.valid
+    reason = np.full(k, "", dtype="<U12")
+    reason[~inside] = "outside"
+    reason[inside & flat] = "flat"
+    reason[todo & ~searched] = "no candidate"
+    status = np.full(k, "excluded", dtype="<U10")
+    status[searched] = "searched"
+
+    rebuilt = np.zeros(warped.shape, dtype=np.float32)
+    rebuilt_mask = np.zeros(warped.shape, dtype=bool)
+    placed = np.flatnonzero(searched)
+    if placed.size:
+        pix = gather_blocks(warped, origins[placed], block)
+        target = origins[placed] + displacement[placed]
+        # assignment through writeable overlapping windows lands in the base images;
+        # where placed blocks overlap, the later block wins
+        sliding_window_view(rebuilt, block, writeable=True)[target[:, 0], target[:, 1]] = pix
+        sliding_window_view(rebuilt_mask, block, writeable=True)[target[:, 0], target[:, 1]] = True
+    blocks = Subblocks(grid_shape=grid, block_shape=block, origins=origins,
+                       displacement=displacement, sad=sad, texture=texture, inside=inside,
+                       searched=searched, status=status,
+                       excluded_reason=reason, threshold=np.full((k, 2), np.nan),
+                       radius=search_radius, method=sad_method)
+    return blocks, rebuilt, rebuilt_mask
