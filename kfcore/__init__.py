@@ -32,3 +32,10 @@ from kfcore.keyframe_map import KeyframeMap, MapLink, SimilarityWindow  # noqa: 
 from kfcore.store import StoreError, load_map, read_store_info, save_map  # noqa: F401,E402
 from kfcore.annotations import Annotations  # noqa: F401,E402
 from kfcore.frame_source import open_frames  # noqa: F401,E402
+from kfcore.keyframes import (  # noqa: F401,E402
+    Cancelled, KeyframeExtraction, extract_keyframes, iter_windows, select_next_keyframe)
+from kfcore.global_map import Mosaic, build_map, make_mosaic, refine_poses  # noqa: F401,E402
+from kfcore.localize import (  # noqa: F401,E402
+    FrameLocalization, LocalizationRun, Localizer, localize_frames)
+from kfcore.evaluate import evaluate, evaluate_files, read_tum, write_tum  # noqa: F401,E402
+from kfcore.baselines import FeatureOnlyLocalizer, every_k_map  # noqa: F401,E402

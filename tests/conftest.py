@@ -25,3 +25,14 @@ def artifacts_dir() -> Path:
     """Folder for screenshots and reports the tests leave behind for a person to look at."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     return ARTIFACTS
+
+
+# Hypothesis: a fixed, reproducible search under CI (CI=true); the usual
+# randomised search elsewhere, so developers keep finding new cases.
+import os as _os
+
+from hypothesis import settings as _settings
+
+_settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+_settings.register_profile("dev", deadline=None)
+_settings.load_profile("ci" if _os.environ.get("CI") else "dev")

@@ -1,0 +1,210 @@
+"""``kf demo [--out DIR] [--preset paper-site] [--workers N] [--quick]``: the main job.
+
+Simulates a preset's study and localization runs (``kfcore.sim``), builds the
+keyframe map from the study frames, localizes every frame of the other run,
+evaluates against ground truth, runs the two baselines on the same frames,
+writes a report (``DIR/report.html`` + PNGs) and prints the tables.
+``--quick`` runs the small ``tiny`` preset (seconds, for tests and a first look).
+
+Output folder::
+
+    DIR/study/      frames/, groundtruth.tum, frames.csv, scene.yaml
+    DIR/localize/   the same for the localization run
+    DIR/map.zarr    the keyframe map
+    DIR/traj.tum, DIR/per-frame.csv                       the method
+    DIR/traj_every_k.tum, DIR/traj_feature_only.tum       the baselines
+    DIR/summary.json, DIR/report.html, DIR/*.png
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+
+from kfcore.cli import UserError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("demo", help="simulate, build, localize, evaluate, report",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="kf-demo", metavar="DIR", help="output folder (replaced)")
+    p.add_argument("--preset", default="paper-site",
+                   help="simulator preset or scene file (default paper-site)")
+    p.add_argument("--quick", action="store_true", help="the tiny preset (seconds)")
+    p.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    p.add_argument("--size", default="320x240", help="frame size WxH")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--shortlist", type=int, default=16,
+                   help="keyframes fully compared per frame (0 = all)")
+    p.add_argument("--check-shortlist", dest="check_shortlist", type=int, default=0,
+                   metavar="EVERY",
+                   help="also compare the shortlist with the full comparison on every "
+                        "EVERY-th localization frame (slow; 0 = off)")
+    p.add_argument("--every", type=int, default=1, metavar="N",
+                   help="localize every N-th frame of the localization run only (default 1)")
+    p.add_argument("--no-baselines", dest="baselines", action="store_false")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run)
+
+
+def _timestamps(frames_csv: Path):
+    import pandas as pd
+
+    df = pd.read_csv(frames_csv)
+    return dict(zip(df["index"].astype(int).tolist(), df["timestamp"].astype(float).tolist()))
+
+
+def run(args) -> int:
+    from kfcore import sim
+    from kfcore.baselines import FeatureOnlyLocalizer, every_k_map
+    from kfcore.evaluate import read_frames_csv, read_tum, region_lookup, evaluate
+    from kfcore.frame_source import open_frames
+    from kfcore.global_map import build_map, frame_coverage, make_mosaic
+    from kfcore.localize import Localizer, localize_frames, shortlist_recall
+    from kfcore.report import MethodResult, comparison_text, write_report
+    from kfcore.store import save_map
+    from kfcore.cli.mosaic import write_mosaic_png
+
+    preset = "tiny" if args.quick else args.preset
+    if args.shortlist < 0:
+        raise UserError(f"--shortlist must be >= 0, got {args.shortlist}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} exists and is not a folder")
+    progress = not args.no_progress
+    say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    timings = {}
+
+    t0 = time.perf_counter()
+    study = sim.simulate(preset, run="study", size=args.size, seed=args.seed)
+    other = sim.simulate(preset, run="localize", size=args.size, seed=args.seed)
+    scene, camera = study.scene, study.camera
+    out.mkdir(parents=True, exist_ok=True)
+    sim.write_run(study, out / "study", progress=progress, overwrite=True)
+    sim.write_run(other, out / "localize", progress=progress, overwrite=True)
+    timings["simulate_s"] = time.perf_counter() - t0
+
+    # -- the map -------------------------------------------------------------------
+    gt_study = study.groundtruth
+    origin = gt_study[["x", "y", "heading"]].to_numpy(float)[0]
+    t0 = time.perf_counter()
+    source = open_frames(out / "study" / "frames")
+    kmap = build_map(source, camera, window=50, ratio=0.5, workers=args.workers, origin=origin,
+                     tqdm_bar=progress, source_path=out / "study" / "frames",
+                     command=f"kf demo --preset {preset}")
+    timings["build_s"] = time.perf_counter() - t0
+    save_map(kmap, out / "map.zarr", overwrite=True, progress=False)
+    n_study = len(gt_study)
+    covered = frame_coverage(kmap, n_study)
+    kf_err = np.hypot(*(kmap.poses[:, :2]
+                        - gt_study[["x", "y"]].to_numpy(float)[kmap.frame_indices]).T)
+    mosaic = make_mosaic(kmap)
+    write_mosaic_png(mosaic, out / "mosaic.png")
+    say(f"map: {len(kmap)} keyframes from {n_study} frames "
+        f"({100.0 * len(kmap) / n_study:.2f} %), {kmap.n_segments} segment(s), "
+        f"{100.0 * covered.mean():.1f} % of study frames overlap a keyframe, "
+        f"keyframe pose error max {kf_err.max():.3f} m")
+
+    # -- localization: the method and the baselines ------------------------------------
+    frames_csv = out / "localize" / "frames.csv"
+    stamps = _timestamps(frames_csv)
+    gt = read_tum(out / "localize" / "groundtruth.tum")
+    frames_table = read_frames_csv(frames_csv)
+    region_of = region_lookup(scene)
+    if args.every < 1:
+        raise UserError(f"--every must be >= 1, got {args.every}")
+    if args.every > 1:
+        from kfcore.evaluate import Trajectory
+
+        keep = np.arange(len(gt)) % args.every == 0
+        gt = Trajectory(timestamps=gt.timestamps[keep], poses=gt.poses[keep])
+        frames_table = frames_table[np.arange(len(frames_table)) % args.every == 0]
+
+    def loc_frames():
+        src = open_frames(out / "localize" / "frames")
+        if args.every == 1:
+            return src
+        return [(i, img) for n, (i, img) in enumerate(src) if n % args.every == 0]
+
+    def run_method(name, localizer, tum_name, n_kf, note=""):
+        t = time.perf_counter()
+        res = localize_frames(localizer, loc_frames(),
+                              timestamps=stamps, workers=args.workers, tqdm_bar=progress)
+        dt = time.perf_counter() - t
+        res.write_tum(out / tum_name)
+        ev = evaluate(read_tum(out / tum_name) if res.localized.any() else
+                      _empty_trajectory(), gt, frames=frames_table, region_of=region_of)
+        timings[f"localize_{tum_name}_s"] = dt
+        say(f"{name}: {len(res) / dt:.1f} frames/s")
+        return MethodResult(name=name, run=res, evaluation=ev, n_keyframes=n_kf, note=note), res
+
+    loc = Localizer(kmap, shortlist=args.shortlist or None)
+    method, res = run_method("method (content similarity)", loc, "traj.tum", len(kmap))
+    res.to_frame().to_csv(out / "per-frame.csv", index=False, float_format="%.6f")
+    results = [method]
+    if args.baselines:
+        t = time.perf_counter()
+        kmap_k = every_k_map(open_frames(out / "study" / "frames"), camera,
+                             n_keyframes=len(kmap), n_frames=n_study, origin=origin)
+        timings["build_every_k_s"] = time.perf_counter() - t
+        k = kmap_k.params["baseline"]["k"]
+        r_a, _ = run_method(f"(a) every {k} frames", Localizer(kmap_k,
+                            shortlist=args.shortlist or None), "traj_every_k.tum", len(kmap_k),
+                            note=f"{len(kmap_k)} keyframes every {k} frames, "
+                                 f"{kmap_k.n_segments} segment(s)")
+        r_b, _ = run_method("(b) ORB inliers (RANSAC)", FeatureOnlyLocalizer(kmap),
+                            "traj_feature_only.tum", len(kmap),
+                            note="the method's keyframes, chosen by ORB RANSAC inliers")
+        results += [r_a, r_b]
+
+    shortlist_info = None
+    if args.check_shortlist and loc.shortlist is not None:
+        rec = shortlist_recall(loc, loc_frames(),
+                               every=args.check_shortlist, workers=args.workers,
+                               tqdm_bar=progress)
+        shortlist_info = {"frames_checked": rec.n_frames, "kept": rec.n_kept,
+                          "recall": rec.recall, "misses": rec.misses,
+                          "worst_rank_of_best": int(rec.rank_of_best.max())
+                          if rec.rank_of_best.size else None}
+        say(f"shortlist of {loc.shortlist}: keeps the full comparison's keyframe on "
+            f"{rec.n_kept}/{rec.n_frames} frames (worst rank "
+            f"{shortlist_info['worst_rank_of_best']})")
+
+    summary = {
+        "preset": preset, "study_frames": n_study, "keyframes": len(kmap),
+        "keyframe_share": len(kmap) / n_study, "segments": kmap.n_segments,
+        "study_frames_covered": float(covered.mean()),
+        "keyframe_pose_error_max_m": float(kf_err.max()),
+        "localize_frames": len(gt), "shortlist": loc.shortlist,
+        "mosaic_m_per_px": mosaic.metres_per_pixel,
+        **{k: round(v, 2) for k, v in timings.items()},
+    }
+    if shortlist_info:
+        summary["shortlist_check"] = shortlist_info
+    (out / "summary.json").write_text(json.dumps(
+        {"summary": summary, "methods": {m.name: m.evaluation.as_dict() for m in results}},
+        indent=2, default=float))
+    page = write_report(out, kmap=kmap, mosaic=mosaic, results=results, groundtruth=gt,
+                        scene=scene, study_xy=gt_study[["x", "y"]].to_numpy(float),
+                        title=f"kfmap demo: {preset}",
+                        summary={k: v for k, v in summary.items() if k != "shortlist_check"})
+    print(f"preset {preset}: {len(kmap)} keyframes from {n_study} study frames "
+          f"({100.0 * len(kmap) / n_study:.2f} %), {100.0 * covered.mean():.1f} % of study frames "
+          f"overlap a keyframe; {len(gt)} frames localized on the map")
+    print()
+    print(method.evaluation.table())
+    print()
+    print(comparison_text(results))
+    print()
+    print(f"report: {page}")
+    return 0
+
+
+def _empty_trajectory():
+    from kfcore.evaluate import Trajectory
+
+    return Trajectory(timestamps=np.zeros(0), poses=np.zeros((0, 3)))

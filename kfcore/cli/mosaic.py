@@ -1,0 +1,77 @@
+"""``kf mosaic MAP.zarr --out mosaic.png``: the keyframes drawn at their global poses.
+
+Writes the PNG and, beside it, ``<name>.json`` with the scale and the
+world <-> pixel transform (world ``+x`` right, ``+y`` up; pixel ``(col, row)``
+is at ``x = x_min + col * m``, ``y = y_max - row * m``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from kfcore.cli import UserError
+
+
+def draw_poses(mosaic, poses, *, color=(0, 0, 255)) -> np.ndarray:
+    """The mosaic in colour (BGR) with a dot and a heading tick per pose."""
+    img = cv2.cvtColor(mosaic.image, cv2.COLOR_GRAY2BGR)
+    length = 0.3 / mosaic.metres_per_pixel
+    for x, y, h in poses:
+        c, r = mosaic.world_to_pixel(np.array([x, y]))
+        tip = (c + length * np.cos(h), r - length * np.sin(h))
+        cv2.circle(img, (int(round(c)), int(round(r))), 3, color, -1, cv2.LINE_AA)
+        cv2.line(img, (int(round(c)), int(round(r))), (int(round(tip[0])), int(round(tip[1]))),
+                 color, 1, cv2.LINE_AA)
+    return img
+
+
+def write_mosaic_png(mosaic, path, *, poses=None) -> Path:
+    """PNG (atomically: temp file + rename) and its ``.json`` transform beside."""
+    path = Path(path)
+    img = mosaic.image if poses is None else draw_poses(mosaic, poses)
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise UserError(f"could not encode the mosaic as PNG for {path}")
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(buf.tobytes())
+    tmp.replace(path)
+    meta = {"metres_per_pixel": mosaic.metres_per_pixel, "x_min": mosaic.x_min,
+            "y_max": mosaic.y_max, "width": int(mosaic.image.shape[1]),
+            "height": int(mosaic.image.shape[0]), "extent": list(mosaic.extent),
+            "world_to_pixel": mosaic.world_to_pixel_matrix.tolist(),
+            "convention": "pixel (col, row) centre = world (x_min + col*m, y_max - row*m); "
+                          "+x right, +y up"}
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=2))
+    return path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("mosaic", help="draw a map's keyframes into one ceiling image",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("map", metavar="MAP.zarr")
+    p.add_argument("--out", required=True, metavar="mosaic.png")
+    p.add_argument("--scale", type=float, default=None, metavar="M_PER_PX",
+                   help="metres per mosaic pixel (default: the keyframes' own, 1/s)")
+    p.add_argument("--max-side", dest="max_side", type=int, default=4000)
+    p.add_argument("--poses", action="store_true", help="draw the keyframe poses")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from kfcore.global_map import make_mosaic
+    from kfcore.store import load_map
+
+    if not str(args.out).lower().endswith(".png"):
+        raise UserError(f"--out must be a .png file, got {args.out}")
+    kmap = load_map(args.map)
+    mosaic = make_mosaic(kmap, metres_per_pixel=args.scale, max_side=args.max_side)
+    write_mosaic_png(mosaic, args.out, poses=kmap.poses if args.poses else None)
+    h, w = mosaic.image.shape
+    print(f"{len(kmap)} keyframes -> {args.out} ({w}x{h} px, {mosaic.metres_per_pixel:.4f} m/px, "
+          f"pixel (0,0) at world ({mosaic.x_min:.3f}, {mosaic.y_max:.3f}) m; transform in "
+          f"{Path(args.out).with_suffix('.json')})")
+    return 0
