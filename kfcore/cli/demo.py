@@ -48,6 +48,10 @@ def register(subparsers) -> None:
                    help="localize every N-th frame of the localization run only (default 1)")
     p.add_argument("--no-baselines", dest="baselines", action="store_false")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--serve", action="store_true",
+                   help="then serve the workbench on the demo map (127.0.0.1; Ctrl-C stops it)")
+    p.add_argument("--port", type=int, default=5006,
+                   help="with --serve: port (default 5006, or a free one when it is taken)")
     p.set_defaults(func=run)
 
 
@@ -201,7 +205,26 @@ def run(args) -> int:
     print(comparison_text(results))
     print()
     print(f"report: {page}")
+    if args.serve:
+        return _serve(out / "map.zarr", args.port)
     return 0
+
+
+def _serve(map_path: Path, port: int) -> int:
+    """Serve the workbench on the demo map (the last step of the main job)."""
+    import argparse
+    import socket
+
+    from kfcore.cli import serve
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError:
+            port = 0  # taken: any free port
+    print()
+    return serve.run(argparse.Namespace(map=str(map_path), port=port, address="127.0.0.1",
+                                        preset=None, show=False))
 
 
 def _empty_trajectory():

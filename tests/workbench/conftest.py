@@ -1,0 +1,38 @@
+"""Fixtures of the headless workbench tests: the built-in demo on the `tiny` preset."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def demo(tmp_path_factory):
+    """The `tiny` demo (study + localize runs, map), built once into a private cache."""
+    from workbench.demo_data import ensure_demo
+
+    cache = tmp_path_factory.mktemp("kfmap-cache")
+    return ensure_demo("tiny", cache=cache, progress=lambda *a: None)
+
+
+@pytest.fixture(scope="session")
+def demo_map(demo):
+    from kfcore.store import load_map
+
+    return load_map(demo.map_path)
+
+
+@pytest.fixture
+def map_copy(demo, tmp_path):
+    """A private copy of the demo map (tests that write annotations use it)."""
+    dst = tmp_path / "map.zarr"
+    shutil.copytree(demo.map_path, dst)
+    return dst
+
+
+@pytest.fixture
+def session(demo):
+    from workbench.session import Session
+
+    return Session.from_path(demo.study, map_path=demo.map_path)

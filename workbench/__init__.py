@@ -1,0 +1,29 @@
+"""The workbench: browser / notebook views over kfcore.
+
+Two layers, as in the HoloViz habit of keeping state apart from views:
+
+* :mod:`workbench.session` -- the state, in ``param.Parameterized`` classes that
+  never import Panel (``Session``, ``PairState``, ``StepperState``,
+  ``MapState``, ``AnnotationState``, ``LocalizationState``). They are usable and
+  testable headless: set a parameter, read the state.
+* :mod:`workbench.plots` -- HoloViews element builders (one figure each).
+* :mod:`workbench.views` -- thin ``pn.viewable.Viewer`` classes that show the
+  state with those plots (``PairInspector``, ``KeyframeStepper``, ``MapView``,
+  ``SimilarityCurves``, ``AnnotationPanel``, ``MapsPanel`` and ``Workbench``).
+  The app (``apps/workbench.py``) and the notebooks show the same objects.
+
+Importing this package does not import Panel; import :mod:`workbench.views`
+for that.
+"""
+
+from workbench.session import (  # noqa: F401
+    AnnotationState,
+    LocalizationState,
+    MapState,
+    PairState,
+    Session,
+    StepperState,
+)
+
+__all__ = ["Session", "PairState", "StepperState", "MapState", "AnnotationState",
+           "LocalizationState"]
