@@ -138,7 +138,8 @@ def main(argv=None) -> int:
         "localize_frames": len(frames), "shortlist": loc.shortlist,
         "localize_fps": statistics.median(fps), "localize_fps_all": fps,
         "localized_share": float(run.localized.mean()),
-        "mean_full_matches_per_frame": float(run.n_compared.mean()),
+        "mean_full_matches_per_frame": float(run.n_full_matches.mean()),
+        "mean_keyframes_compared_per_frame": float(run.n_compared.mean()),
         "cpu_count": os.cpu_count(),
     }
     if args.json:

@@ -89,8 +89,15 @@ def isotropic_offsets(points_px: np.ndarray, camera: Camera) -> np.ndarray:
 
 
 def _distances(q: np.ndarray) -> np.ndarray:
-    diff = q[:, None, :] - q[None, :, :]
-    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    # two (M, M) outer differences, squared and summed in place: the same sums as the
+    # (M, M, 2) difference tensor reduced over its last axis, bit for bit, with a third
+    # of the memory traffic
+    dx = np.subtract.outer(q[:, 0], q[:, 0])
+    dy = np.subtract.outer(q[:, 1], q[:, 1])
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return np.sqrt(dx, out=dx)
 
 
 def greedy_consistent_set(consistent: np.ndarray, disagreement: np.ndarray,
@@ -121,7 +128,7 @@ def _weights(consistent: np.ndarray, disagreement: np.ndarray) -> np.ndarray:
     return (~consistent) + disagreement / scale
 
 
-def _greedy(weight: np.ndarray, start: np.ndarray) -> np.ndarray:
+def _greedy(weight: np.ndarray, start: np.ndarray, symmetric: bool = False) -> np.ndarray:
     # one key per match: violations inside the set, plus the total disagreement scaled
     # below 1 as the tie-breaker; non-members get -inf so argmax only sees members
     members = start.copy()
@@ -132,7 +139,8 @@ def _greedy(weight: np.ndarray, start: np.ndarray) -> np.ndarray:
         if key[worst] < 1.0:  # no violation left (the tie-breaker part is < 1)
             break
         members[worst] = False
-        key -= weight[:, worst]
+        # a symmetric weight's row is its column, and contiguous
+        key -= weight[worst] if symmetric else weight[:, worst]
         key[worst] = -np.inf
     return members
 
@@ -178,8 +186,11 @@ def find_ceiling_points(points_a, points_b, camera: Camera, *, tolerance_px: flo
                              score=np.ones(m), seed=-1)
     qa, qb = isotropic_offsets(pa, camera), isotropic_offsets(pb, camera)
     da = _distances(qa)
-    e = np.abs(da - _distances(qb))
-    tol = tolerance_px + tolerance_rel * da
+    e = _distances(qb)
+    np.subtract(da, e, out=e)
+    np.abs(e, out=e)
+    tol = tolerance_rel * da
+    tol += tolerance_px
     consistent = e <= tol
     degree = consistent.sum(axis=1)
     n_seeds = min(int(n_seeds), m)
@@ -189,7 +200,7 @@ def find_ceiling_points(points_a, points_b, camera: Camera, *, tolerance_px: flo
     for s in seeds:
         if best is not None and degree[s] < best.sum():
             continue  # its set cannot be larger than the best one
-        members = _greedy(weight, consistent[s])
+        members = _greedy(weight, consistent[s], symmetric=True)   # da, db, e are symmetric
         key = (int(members.sum()), -float(e[np.ix_(members, members)].sum()))
         if best_key is None or key > best_key:
             best, best_key, best_seed = members, key, int(s)

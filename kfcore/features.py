@@ -187,9 +187,13 @@ def match_features(features_a: Features, features_b: Features,
     else:
         if len(db) < 2:
             return _empty_matches()
-        knn = cv2.BFMatcher(norm).knnMatch(da, db, k=2)
-        arr = np.array([(m[0].queryIdx, m[0].trainIdx, m[0].distance, m[1].distance)
-                        for m in knn if len(m) == 2], dtype=np.float64).reshape(-1, 4)
+        # the two nearest neighbours as arrays: cv2.batchDistance is the search that
+        # BFMatcher.knnMatch runs (same neighbours, same ties) without the DMatch objects
+        dist2, nidx = cv2.batchDistance(da, db, cv2.CV_32S if norm == cv2.NORM_HAMMING
+                                        else cv2.CV_32F, normType=norm, K=2)
+        good = nidx[:, 1] >= 0
+        arr = np.column_stack([np.flatnonzero(good), nidx[good, 0], dist2[good, 0],
+                               dist2[good, 1]]).astype(np.float64)
         keep = arr[:, 2] < params.ratio * arr[:, 3]
         arr = arr[keep]
         # one A keypoint per B keypoint: keep the closest

@@ -24,6 +24,17 @@ shortlist is below ``min_similarity`` the remaining keyframes are compared
 too, so the shortlist never turns a localizable frame into "not localized".
 :func:`shortlist_recall` measures whether the shortlist ever drops the
 keyframe the full comparison picks.
+
+Within the shortlist the comparison is staged, and exact: the cheap stages
+of every shortlisted keyframe run first (:func:`kfcore.match.prepare_match`:
+descriptor matches, ceiling points, rigid fit, overlap), each giving an upper
+bound of its ``S`` (the number of blocks its subblock search would search:
+``N_k`` counts a subset of them and ``r <= 1``). The subblock searches then run
+in decreasing order of that bound and stop being run as soon as the bound
+falls below the best ``S`` found: those keyframes cannot win, so the winner and
+its ``S`` are those of matching every shortlisted keyframe in full
+(``skip_by_bound=False`` turns this off; without a shortlist every keyframe
+is matched in full, the reference the shortlist is measured against).
 """
 
 from __future__ import annotations
@@ -84,7 +95,8 @@ class FrameLocalization:
     similarities : numpy.ndarray, (K,)
         ``S`` against every keyframe; NaN for keyframes not compared.
     compared : numpy.ndarray
-        Indices of the keyframes compared, shortlist first.
+        Indices of the keyframes compared (shortlist first), including the
+        ``skipped`` ones (compared through their upper bound of ``S``).
     votes : numpy.ndarray or None
         Shortlist votes of every keyframe (None without a shortlist).
     reason : str or None
@@ -93,6 +105,13 @@ class FrameLocalization:
         The shortlist was not enough and every keyframe was compared.
     match : MatchResult or None
         The full match with the best keyframe (only with ``keep_match=True``).
+    skipped : numpy.ndarray or None
+        Keyframes whose cheap stages ran but whose subblock search was skipped
+        because their upper bound of ``S`` was below the best ``S`` already
+        found (they cannot win); their ``similarities`` entry is NaN.
+    upper_bounds : numpy.ndarray, (K,) or None
+        That bound per keyframe (NaN where the cheap stages did not run; None
+        when every compared keyframe was matched in full).
     """
 
     frame_index: int
@@ -107,6 +126,8 @@ class FrameLocalization:
     reason: str | None = None
     fell_back: bool = False
     match: object | None = None
+    skipped: np.ndarray | None = None
+    upper_bounds: np.ndarray | None = None
 
 
 class Localizer:
@@ -127,12 +148,19 @@ class Localizer:
         Nearest keyframe descriptors each frame descriptor votes for.
     vote_max_distance : int
         Largest Hamming distance (bits) of a vote.
+    skip_by_bound : bool
+        With the shortlist (without one every keyframe is matched in full): run
+        the cheap stages of every shortlisted keyframe first
+        (:func:`kfcore.match.prepare_match`), then the subblock search in
+        decreasing order of their upper bound of ``S``, skipping keyframes
+        whose bound is below the best ``S`` found. Exact: the winner and its
+        ``S`` are those of matching every compared keyframe in full.
     """
 
     def __init__(self, kmap: KeyframeMap, params=None, *,
                  min_similarity: float = DEFAULT_MIN_SIMILARITY, shortlist: int | None = 16,
                  vote_features: int = 200, vote_neighbours: int = 4,
-                 vote_max_distance: int = 64):
+                 vote_max_distance: int = 64, skip_by_bound: bool = True):
         from kfcore.features import compute_features
 
         if not isinstance(kmap, KeyframeMap):
@@ -152,6 +180,7 @@ class Localizer:
         self.vote_features = int(vote_features)
         self.vote_neighbours = int(vote_neighbours)
         self.vote_max_distance = int(vote_max_distance)
+        self.skip_by_bound = bool(skip_by_bound)
         with single_threaded_opencv():
             self.features = [compute_features(img, self.params) for img in kmap.images]
         k = len(kmap)
@@ -193,13 +222,18 @@ class Localizer:
         q = self._strongest(features)
         if q is None:
             return votes
-        knn = self._matcher.knnMatch(np.ascontiguousarray(q), self._index_desc,
-                                     k=min(self.vote_neighbours, len(self._index_desc)))
-        for row in knn:
-            seen = {self._index_owner[m.trainIdx] for m in row
-                    if m.distance <= self.vote_max_distance}
-            for o in seen:
-                votes[o] += 1
+        kn = min(self.vote_neighbours, len(self._index_desc))
+        # the knnMatch search as arrays (cv2.batchDistance: same neighbours, same ties)
+        dist, nidx = cv2.batchDistance(np.ascontiguousarray(q), self._index_desc, cv2.CV_32S,
+                                       normType=cv2.NORM_HAMMING, K=kn)
+        ok = (nidx >= 0) & (dist <= self.vote_max_distance)
+        owner = np.where(ok, self._index_owner[np.maximum(nidx, 0)], -1)
+        owner.sort(axis=1)
+        # one vote per (descriptor, keyframe): the first of each run of equal owners
+        first = np.ones(owner.shape, dtype=bool)
+        first[:, 1:] = owner[:, 1:] != owner[:, :-1]
+        first &= owner >= 0
+        votes += np.bincount(owner[first], minlength=k)[:k]
         return votes
 
     def check_frame(self, image, *, name: str = "frame") -> np.ndarray:
@@ -233,7 +267,7 @@ class Localizer:
 
     def _localize(self, image, *, frame_index, features, keep_match, shortlist):
         from kfcore.features import compute_features
-        from kfcore.match import match
+        from kfcore.match import complete_match, match, prepare_match
 
         img = self.check_frame(image, name=f"frame {frame_index}")
         feats = compute_features(img, self.params) if features is None else features
@@ -249,19 +283,49 @@ class Localizer:
             order = np.arange(k)
             first = order
 
+        bounds = np.full(k, np.nan)
+        skipped: list[int] = []
+        order_seen: list[int] = []
+        # the bound is used with the shortlist only: without one, every keyframe is matched
+        # in full (the reference the shortlist is measured against)
+        use_bound = self.skip_by_bound and votes is not None
+
         def run(indices):
+            if not use_bound:
+                for i in indices:
+                    res = match(self.kmap.images[i], img, self.camera, self.params,
+                                features_a=self.features[i], features_b=feats)
+                    sims[i] = float(res.similarity)
+                    results[int(i)] = res
+                    order_seen.append(int(i))
+                return
+            # cheap stages first; S <= upper_bound (blocks to search), so a keyframe whose
+            # bound is below the best S found cannot win: its SAD search is skipped
+            prepared = []
             for i in indices:
-                res = match(self.kmap.images[i], img, self.camera, self.params,
-                            features_a=self.features[i], features_b=feats)
+                prep = prepare_match(None, None, self.camera, self.params,
+                                     features_a=self.features[i], features_b=feats)
+                bounds[i] = prep.upper_bound
+                prepared.append((int(i), prep))
+            prepared.sort(key=lambda item: -item[1].upper_bound)     # stable: votes order
+            for i, prep in prepared:
+                best_so_far = np.nanmax(sims) if results else -np.inf
+                if prep.upper_bound * (1.0 + 1e-9) < best_so_far:
+                    skipped.append(i)
+                    order_seen.append(i)
+                    continue
+                res = complete_match(prep)
                 sims[i] = float(res.similarity)
-                results[int(i)] = res
+                results[i] = res
+                order_seen.append(i)
 
         run(first)
         fell_back = False
         if np.nanmax(sims) < self.min_similarity and len(first) < k:
             run(order[len(first):])
             fell_back = True
-        compared = np.array(list(results), dtype=np.int64)
+        compared = np.array(order_seen, dtype=np.int64)
+        ub = bounds if use_bound else None
         best = int(np.nanargmax(sims))
         s = float(sims[best])
         res = results[best]
@@ -271,7 +335,8 @@ class Localizer:
             return FrameLocalization(frame_index=int(frame_index), localized=True, pose=pose,
                                      keyframe=best, similarity=s, relative_pose=rel,
                                      similarities=sims, compared=compared, votes=votes,
-                                     fell_back=fell_back, match=res if keep_match else None)
+                                     fell_back=fell_back, match=res if keep_match else None,
+                                     skipped=np.array(skipped, np.int64), upper_bounds=ub)
         if s <= 0:
             reason = f"no keyframe matches (best: {res.reason or 'S = 0'})"
         else:
@@ -281,7 +346,8 @@ class Localizer:
                                  keyframe=best if s > 0 else None, similarity=s,
                                  relative_pose=rel, similarities=sims, compared=compared,
                                  votes=votes, reason=reason, fell_back=fell_back,
-                                 match=res if keep_match else None)
+                                 match=res if keep_match else None,
+                                 skipped=np.array(skipped, np.int64), upper_bounds=ub)
 
 
 @dataclass
@@ -303,7 +369,9 @@ class LocalizationRun:
     similarities : (N, K) float64
         ``S`` against every keyframe (NaN: not compared).
     n_compared : (N,) int64
-        Full matches run per frame.
+        Keyframes compared per frame (full matches plus those ruled out by the bound).
+    n_full_matches : (N,) int64
+        Full matches (subblock searches) run per frame.
     fell_back : (N,) bool
         Shortlist was not enough and every keyframe was compared.
     reasons : list of str or None
@@ -322,6 +390,7 @@ class LocalizationRun:
     reasons: list
     min_similarity: float
     cancelled: bool = False
+    n_full_matches: np.ndarray | None = None
 
     def __len__(self):
         return int(self.frame_index.size)
@@ -463,6 +532,8 @@ def localize_frames(localizer: Localizer, source, *, timestamps=None, workers: i
         similarity=np.array([l.similarity for l in out], np.float64),
         similarities=np.stack([l.similarities for l in out]) if out else np.zeros((0, k)),
         n_compared=np.array([l.compared.size for l in out], np.int64),
+        n_full_matches=np.array([l.compared.size - (0 if l.skipped is None else l.skipped.size)
+                                 for l in out], np.int64),
         fell_back=np.array([l.fell_back for l in out], dtype=bool),
         reasons=[l.reason for l in out], min_similarity=localizer.min_similarity,
         cancelled=cancelled)
@@ -483,6 +554,10 @@ class ShortlistRecall:
     shortlist : int
     rank_of_best : numpy.ndarray
         Rank (0 = most votes) of the full winner among the votes, per frame.
+    n_same_choice : int or None
+        Frames on which the localizer as configured (shortlist, and the bound
+        that skips keyframes which cannot win) picks the full comparison's
+        keyframe with the same ``S`` and the same pose.
     """
 
     n_frames: int
@@ -490,6 +565,7 @@ class ShortlistRecall:
     misses: list
     shortlist: int
     rank_of_best: np.ndarray
+    n_same_choice: int | None = None
 
     @property
     def recall(self) -> float:
@@ -514,14 +590,18 @@ def shortlist_recall(localizer: Localizer, source, *, every: int = 1, workers: i
     full = copy.copy(localizer)
     full.shortlist = None
     run = localize_frames(full, items, workers=workers, tqdm_bar=tqdm_bar)
-    kept, misses, ranks = 0, [], []
+    kept, misses, ranks, same = 0, [], [], 0
     for j, (idx, img) in enumerate(items):
         if not run.localized[j]:
             continue
         sims = run.similarities[j]
         best = float(run.similarity[j])
         with single_threaded_opencv():
-            votes = localizer.votes(compute_features(localizer.check_frame(img), localizer.params))
+            feats = compute_features(localizer.check_frame(img), localizer.params)
+            votes = localizer.votes(feats)
+            fast = localizer.localize(img, frame_index=idx, features=feats)
+        same += int(fast.localized and fast.similarity == best
+                    and np.array_equal(fast.pose, run.poses[j]))
         order = np.argsort(-votes, kind="stable")
         rank = int(np.flatnonzero(sims[order] >= best)[0])
         ranks.append(rank)
@@ -531,4 +611,5 @@ def shortlist_recall(localizer: Localizer, source, *, every: int = 1, workers: i
             short = order[:localizer.shortlist]
             misses.append((int(idx), int(run.keyframe[j]), int(short[np.nanargmax(sims[short])])))
     return ShortlistRecall(n_frames=len(ranks), n_kept=kept, misses=misses,
-                           shortlist=localizer.shortlist, rank_of_best=np.array(ranks, np.int64))
+                           shortlist=localizer.shortlist, rank_of_best=np.array(ranks, np.int64),
+                           n_same_choice=same)

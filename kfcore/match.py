@@ -28,9 +28,10 @@ from kfcore.overlap import Overlap, extract_overlap
 from kfcore.params import MatchParams
 from kfcore.rigid_fit import RigidFit, fit_rigid_robust
 from kfcore.similarity import similarity as _similarity
-from kfcore.subblocks import Subblocks, rebuild_subblocks
+from kfcore.subblocks import SearchableBlocks, Subblocks, rebuild_subblocks, searchable_blocks
 
-__all__ = ["MatchResult", "match", "working_camera"]
+__all__ = ["MatchResult", "PreparedMatch", "complete_match", "match", "prepare_match",
+           "working_camera"]
 
 
 @dataclass(eq=False)
@@ -226,6 +227,43 @@ def match(frame_a, frame_b, camera: Camera, params: MatchParams | None = None, *
         not a :class:`Camera` or of another size than the frames, or cached
         features that do not fit.
     """
+    return complete_match(prepare_match(frame_a, frame_b, camera, params,
+                                        features_a=features_a, features_b=features_b))
+
+
+@dataclass(eq=False)
+class PreparedMatch:
+    """The stages of :func:`match` before the subblock search, and a bound on ``S``.
+
+    Attributes
+    ----------
+    result : MatchResult
+        Filled up to the overlap (``blocks`` is None); ``reason`` already set
+        when the match stops before the subblocks (then ``S == 0``).
+    searchable : SearchableBlocks or None
+        The blocks the subblock stage will search (None when it will not run).
+    """
+
+    result: MatchResult
+    searchable: SearchableBlocks | None = None
+
+    @property
+    def upper_bound(self) -> float:
+        """An upper bound of the final ``S``: the number of blocks to search
+        (``N_k`` counts a subset of them and ``r <= 1``); 0 when the match stops early."""
+        if self.result.reason is not None or self.searchable is None:
+            return 0.0
+        return float(self.searchable.n_todo)
+
+
+def prepare_match(frame_a, frame_b, camera: Camera, params: MatchParams | None = None, *,
+                  features_a: Features | None = None,
+                  features_b: Features | None = None) -> PreparedMatch:
+    """The cheap stages of :func:`match` (features to overlap) and an upper bound of ``S``.
+
+    ``complete_match(prepare_match(...))`` is ``match(...)``, result for result.
+    Same parameters and errors as :func:`match`.
+    """
     params = MatchParams() if params is None else params
     if not isinstance(params, MatchParams):
         raise ValueError(f"params must be a kfcore.MatchParams, got {type(params).__name__}")
@@ -248,10 +286,10 @@ def match(frame_a, frame_b, camera: Camera, params: MatchParams | None = None, *
     if len(fa) == 0 or len(fb) == 0:
         which = "A" if len(fa) == 0 else "B"
         result.reason = f"no features in frame {which} (flat or featureless image)"
-        return result
+        return PreparedMatch(result)
     if len(fm) < params.min_matches:
         result.reason = f"too few feature matches: {len(fm)} < {params.min_matches}"
-        return result
+        return PreparedMatch(result)
 
     pa, pb = result.points_a, result.points_b
     ceiling = find_ceiling_points(pa, pb, wcam, tolerance_px=params.ceiling_tolerance_px,
@@ -261,7 +299,7 @@ def match(frame_a, frame_b, camera: Camera, params: MatchParams | None = None, *
     if ceiling.n_kept < params.min_ceiling_points:
         result.reason = (f"too few ceiling points: {ceiling.n_kept} < "
                          f"{params.min_ceiling_points} (of {len(fm)} matches)")
-        return result
+        return PreparedMatch(result)
     kept_idx = np.flatnonzero(ceiling.kept)
     fit = fit_rigid_robust(pa[kept_idx], pb[kept_idx], wcam,
                            tolerance_px=params.fit_tolerance_px,
@@ -273,7 +311,7 @@ def match(frame_a, frame_b, camera: Camera, params: MatchParams | None = None, *
     if fit.n_points < params.min_ceiling_points:
         result.reason = (f"too few ceiling points after the rigid fit: {fit.n_points} < "
                          f"{params.min_ceiling_points}")
-        return result
+        return PreparedMatch(result)
     result.fit = fit
     result.relative_pose = fit.relative_pose
 
@@ -282,11 +320,29 @@ def match(frame_a, frame_b, camera: Camera, params: MatchParams | None = None, *
     if overlap.fraction < params.min_overlap:
         result.reason = (f"overlap too small: {100 * overlap.fraction:.1f} % of the frame < "
                          f"{100 * params.min_overlap:.1f} %")
-        return result
+        return PreparedMatch(result)
 
+    return PreparedMatch(result, searchable_blocks(overlap, block_shape=params.block_shape,
+                                                   texture_threshold=params.texture_threshold))
+
+
+def complete_match(prepared: PreparedMatch) -> MatchResult:
+    """The subblock, mismatch and similarity stages of a :func:`prepare_match` result.
+
+    Returns the :class:`MatchResult` of :func:`match` (the prepared result,
+    completed in place; a result that stopped early is returned as it is).
+    """
+    if not isinstance(prepared, PreparedMatch):
+        raise ValueError(f"complete_match needs a PreparedMatch, got {type(prepared).__name__}")
+    result = prepared.result
+    if result.reason is not None or prepared.searchable is None or result.blocks is not None:
+        return result
+    params, wcam, overlap = result.params, result.working_camera, result.overlap
+    fb = result.features_b
     blocks, rebuilt, rebuilt_mask = rebuild_subblocks(
         overlap, fb.image_u8, block_shape=params.block_shape, search_radius=params.search_radius,
-        sad_method=params.sad_method, texture_threshold=params.texture_threshold)
+        sad_method=params.sad_method, texture_threshold=params.texture_threshold,
+        searchable=prepared.searchable)
     blocks = classify_blocks(blocks, wcam, dh_deg=params.mismatch_dh_deg,
                              dx_px=params.mismatch_dx_px, dy_px=params.mismatch_dy_px)
     result.blocks, result.rebuilt_a, result.rebuilt_mask = blocks, rebuilt, rebuilt_mask

@@ -570,7 +570,7 @@ class _TileBounds:
 
     @staticmethod
     def _tiles_at(map_, hi, ni, wj, nj):
-        """View ``(Y, X, ni, nj)``: the ni x nj tile sums of a block whose first tile is at (Y, X)."""
+        """View ``(Y, X, ni, nj)``: the tile sums of a block whose first tile is at (Y, X)."""
         s0, s1 = map_.strides
         shape = (map_.shape[0] - (ni - 1) * hi, map_.shape[1] - (nj - 1) * wj, ni, nj)
         return np.lib.stride_tricks.as_strided(map_, shape, (s0, s1, hi * s0, wj * s1),
@@ -728,6 +728,14 @@ def _fast_radius_chunk(arith, blocks, org, radius, ok):
     seed_val = arith.exact(blocks[seed_k], seed_rows, seed_cols)
     upper = np.full(k_total, -1.0)
     upper[seed_k] = seed_val
+    # the zero displacement (A is already warped by the rigid fit, so most blocks sit
+    # there or close by) often has a lower SAD than the lowest bound's candidate: a
+    # tighter upper bound that lets fewer candidates through (the search stays exact)
+    centre = r * side + r
+    zero_ok = has & allowed[centre] & (seed != centre)
+    zero_k = ks[zero_ok]
+    zero_val = arith.exact(blocks[zero_k], org[zero_k, 0], org[zero_k, 1])
+    upper[zero_k] = np.minimum(upper[zero_k], zero_val)
 
     # 2. successive elimination: coarse bound (all candidates), fine bound, exact
     threshold = _threshold(upper, lb.dtype, arith)
@@ -735,7 +743,10 @@ def _fast_radius_chunk(arith, blocks, org, radius, ok):
     rest = lb <= threshold[None, :]
     rest &= allowed
     rest[seed_c, seed_k] = False
-    found_k, found_c, found_v = [seed_k], [seed_c], [seed_val]
+    rest[centre, zero_k] = False
+    found_k = [seed_k, zero_k]
+    found_c = [seed_c, np.full(zero_k.size, centre, dtype=seed_c.dtype)]
+    found_v = [seed_val, zero_val]
 
     cc, kk = np.divmod(np.flatnonzero(rest), k_total)
     rows = org[kk, 0] + cc // side - r

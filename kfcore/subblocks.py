@@ -26,7 +26,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 from kfcore.overlap import Overlap
 from kfcore.sad import search_blocks
 
-__all__ = ["Subblocks", "block_grid", "rebuild_subblocks", "gather_blocks", "STATUSES"]
+__all__ = ["Subblocks", "SearchableBlocks", "block_grid", "rebuild_subblocks", "searchable_blocks",
+           "gather_blocks", "STATUSES"]
 
 STATUSES = ("matched", "mismatched", "excluded", "searched")
 
@@ -151,9 +152,66 @@ def _as_uint8(image: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
 
 
+@dataclass(frozen=True, eq=False)
+class SearchableBlocks:
+    """Which grid blocks the subblock stage will search, before any SAD.
+
+    Attributes
+    ----------
+    inside : ndarray, (K,) bool
+        Block fully inside the overlap mask.
+    texture : ndarray, (K,) float64
+        Standard deviation of warped A (rounded to uint8) over the block.
+    todo : ndarray, (K,) bool
+        Inside and textured: the blocks :func:`rebuild_subblocks` searches.
+    warped_u8 : ndarray, (H, W) uint8
+        Warped A rounded to uint8 (what the SAD search reads).
+    """
+
+    inside: np.ndarray
+    texture: np.ndarray
+    todo: np.ndarray
+    warped_u8: np.ndarray
+
+    @property
+    def n_todo(self) -> int:
+        """Blocks searched: an upper bound of ``N_k`` and so of ``S = N_k * r`` (r <= 1)."""
+        return int(self.todo.sum())
+
+
+def searchable_blocks(overlap: Overlap, *, block_shape=(16, 16),
+                      texture_threshold: float = 4.0) -> SearchableBlocks:
+    """The blocks of the grid inside the overlap and textured (no SAD: integral images only).
+
+    Their number bounds the similarity of the match from above (``N_k`` counts
+    a subset of them and ``r <= 1``), which lets localization skip keyframes
+    that cannot win without changing the winner.
+    """
+    warped, mask = overlap.warped_a, overlap.mask
+    block = (int(block_shape[0]), int(block_shape[1]))
+    origins, _ = block_grid(warped.shape, block)
+    m, n = block
+    r, c = origins[:, 0], origins[:, 1]
+
+    def box(table):
+        return table[r + m, c + n] - table[r, c + n] - table[r + m, c] + table[r, c]
+
+    outside = cv2.integral((~mask).view(np.uint8))
+    inside = box(outside) == 0
+    a8 = _as_uint8(warped)
+    s1, s2 = cv2.integral2(a8, sdepth=cv2.CV_64F, sqdepth=cv2.CV_64F)
+    area = float(m * n)
+    mean = box(s1) / area
+    texture = np.sqrt(np.maximum(box(s2) / area - mean * mean, 0.0))
+    todo = inside & ~(texture < texture_threshold)
+    return SearchableBlocks(inside=inside, texture=texture, todo=todo, warped_u8=a8)
+
+
 def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16, 16),
                       search_radius: int | None = 8, sad_method: str = "fast",
-                      texture_threshold: float = 4.0) -> tuple[Subblocks, np.ndarray, np.ndarray]:
+                      texture_threshold: float = 4.0,
+                      searchable: SearchableBlocks | None = None,
+                      ) -> tuple[Subblocks, np.ndarray, np.ndarray]:
     """Match the blocks of A's overlap region into B's, and rebuild A's overlap.
 
     Parameters
@@ -170,6 +228,9 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
         :func:`kfcore.sad.search_blocks` method.
     texture_threshold : float
         Blocks with a smaller intensity standard deviation are flat (excluded).
+    searchable : SearchableBlocks, optional
+        :func:`searchable_blocks` of this overlap with the same block shape and
+        texture threshold, when already computed (it is not recomputed).
 
     Returns
     -------
@@ -187,21 +248,14 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
     block = (int(block_shape[0]), int(block_shape[1]))
     origins, grid = block_grid(warped.shape, block)
     k = origins.shape[0]
-    m, n = block
-    r, c = origins[:, 0], origins[:, 1]
-
-    def box(table):
-        return table[r + m, c + n] - table[r, c + n] - table[r + m, c] + table[r, c]
-
-    outside = cv2.integral((~mask).view(np.uint8))
-    inside = box(outside) == 0
-    a8 = _as_uint8(warped)
-    s1, s2 = cv2.integral2(a8, sdepth=cv2.CV_64F, sqdepth=cv2.CV_64F)
-    area = float(m * n)
-    mean = box(s1) / area
-    texture = np.sqrt(np.maximum(box(s2) / area - mean * mean, 0.0))
+    cand = searchable
+    if cand is None:
+        cand = searchable_blocks(overlap, block_shape=block, texture_threshold=texture_threshold)
+    elif cand.todo.shape != (k,):
+        raise ValueError(f"searchable covers {cand.todo.shape[0]} blocks, the grid has {k}")
+    inside, texture, a8 = cand.inside, cand.texture, cand.warped_u8
     flat = texture < texture_threshold
-    todo = inside & ~flat
+    todo = cand.todo
 
     displacement = np.zeros((k, 2), dtype=np.int64)
     sad = np.full(k, np.inf)
