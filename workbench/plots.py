@@ -360,7 +360,7 @@ def _pose_layers(poses, *, arrow_m: float, color, label: str, selected=None, siz
     if selected is not None and 0 <= int(selected) < len(p):
         k = int(selected)
         layers.append(hv.Points(([p[k, 0]], [p[k, 1]]), label=f"keyframe {k}").opts(
-            color="none", line_color="#d62728", size=18, line_width=3, marker="circle"))
+            fill_alpha=0, line_color="#d62728", size=18, line_width=3, marker="circle"))
     return layers
 
 
@@ -402,7 +402,7 @@ def map_plot(poses, *, mosaic=None, mosaic_bounds=None, segments=None, selected=
     if selected is not None and 0 <= int(selected) < len(p):
         k = int(selected)
         layers.append(hv.Points(([p[k, 0]], [p[k, 1]]), label=f"selected: keyframe {k}").opts(
-            color="none", line_color="#d62728", size=20, line_width=3))
+            fill_alpha=0, line_color="#d62728", size=20, line_width=3))
     if labels and 0 < len(p) <= 120:
         layers.append(hv.Labels((p[:, 0], p[:, 1], [str(i) for i in range(len(p))]),
                                 kdims=["x", "y"], vdims=["k"]).opts(

@@ -107,10 +107,17 @@ class _Poller:
                 cb.stop()
 
 
+class _View(pn.viewable.Viewer):
+    """A view: short text representation (the state's arrays stay out of notebook text)."""
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name}>"
+
+
 # ---------------------------------------------------------------------------
 # Pair inspector
 # ---------------------------------------------------------------------------
-class PairInspector(pn.viewable.Viewer):
+class PairInspector(_View):
     """Frames A and B, every stage of their match, and S with its parts.
 
     Changing frame A / B or a matching parameter re-runs :func:`kfcore.match`
@@ -430,7 +437,7 @@ class PairInspector(pn.viewable.Viewer):
 # ---------------------------------------------------------------------------
 # Keyframe stepper
 # ---------------------------------------------------------------------------
-class KeyframeStepper(pn.viewable.Viewer):
+class KeyframeStepper(_View):
     """Step through keyframe extraction: the curve of each window, the chosen frame."""
 
     state = param.ClassSelector(class_=StepperState)
@@ -593,7 +600,7 @@ def _mosaic_args(maps: MapState) -> dict:
     return {"mosaic": mo.image, "mosaic_bounds": (l, b, r, t)}
 
 
-class MapView(pn.viewable.Viewer):
+class MapView(_View):
     """Keyframe poses with heading arrows over the mosaic; click a keyframe; localization."""
 
     maps = param.ClassSelector(class_=MapState)
@@ -733,7 +740,7 @@ class MapView(pn.viewable.Viewer):
 # ---------------------------------------------------------------------------
 # Similarity curves
 # ---------------------------------------------------------------------------
-class SimilarityCurves(pn.viewable.Viewer):
+class SimilarityCurves(_View):
     """For any frame, its similarity to every keyframe (what localization sees)."""
 
     localization = param.ClassSelector(class_=LocalizationState)
@@ -812,7 +819,7 @@ class SimilarityCurves(pn.viewable.Viewer):
 # ---------------------------------------------------------------------------
 # Annotations
 # ---------------------------------------------------------------------------
-class AnnotationPanel(pn.viewable.Viewer):
+class AnnotationPanel(_View):
     """Label keyframes, accept / reject them, place signs by clicking, write notes.
 
     Every action writes one item to the store at once; :attr:`refresh_ms`
@@ -1088,7 +1095,7 @@ class AnnotationPanel(pn.viewable.Viewer):
 # ---------------------------------------------------------------------------
 # Maps
 # ---------------------------------------------------------------------------
-class MapsPanel(pn.viewable.Viewer):
+class MapsPanel(_View):
     """Open another map, save as, build a map from frames (progress, cancel)."""
 
     maps = param.ClassSelector(class_=MapState)
@@ -1189,7 +1196,7 @@ class MapsPanel(pn.viewable.Viewer):
 # ---------------------------------------------------------------------------
 # Everything together
 # ---------------------------------------------------------------------------
-class Workbench(pn.viewable.Viewer):
+class Workbench(_View):
     """All views of one session in tabs (what ``apps/workbench.py`` serves)."""
 
     session = param.ClassSelector(class_=Session)

@@ -175,3 +175,11 @@ def test_maps_panel_builds_a_map(workbench, demo, tmp_path):
     assert "built" in mp.message.object and out.exists()
     assert workbench.maps.path == str(out)
     assert str(out.name) in workbench.header.object
+
+
+def test_views_have_a_short_text_representation(workbench):
+    """A bare view at the end of a notebook cell must not print its state's arrays."""
+    for view in (workbench.pair, workbench.stepper, workbench.map_view, workbench.curves,
+                 workbench.annotations, workbench.maps_panel, workbench):
+        text = repr(view)
+        assert len(text) < 200 and type(view).__name__ in text
