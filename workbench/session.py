@@ -208,6 +208,30 @@ class Session(param.Parameterized):
 # ---------------------------------------------------------------------------
 # Pair inspector
 # ---------------------------------------------------------------------------
+class _BackgroundWork:
+    """Long work of a state class in one daemon thread, with a cancel flag.
+
+    Uses ``self._cancel`` (a :class:`threading.Event`, checked by the work) and
+    ``self._thread``, which the class sets up in ``__init__``.
+    """
+
+    _join_timeout_s = 60.0
+
+    def _start_thread(self, target, args, *, name: str, wait: bool) -> threading.Thread:
+        self._thread = threading.Thread(target=target, args=args, daemon=True, name=name)
+        self._thread.start()
+        if wait:
+            self._thread.join()
+        return self._thread
+
+    def cancel(self, *, wait: bool = True):
+        """Stop the running work (what it finished so far is kept)."""
+        self._cancel.set()
+        t = self._thread
+        if wait and t is not None and t.is_alive() and t is not threading.current_thread():
+            t.join(timeout=self._join_timeout_s)
+
+
 class PairState(param.Parameterized):
     """One pair of frames and its :class:`MatchResult`, kept up to date.
 
@@ -274,7 +298,7 @@ def _as_float_or_nan(value) -> float:
 # ---------------------------------------------------------------------------
 # Keyframe stepper
 # ---------------------------------------------------------------------------
-class StepperState(param.Parameterized):
+class StepperState(_BackgroundWork, param.Parameterized):
     """Step keyframe extraction forward and back, or run it to the end.
 
     Drives :func:`kfcore.keyframes.iter_windows` (the streaming extraction
@@ -436,25 +460,13 @@ class StepperState(param.Parameterized):
             return None
         self._cancel.clear()
         self.param.update(running=True, message="running to the end...")
-        self._thread = threading.Thread(target=self._run, args=(on_done,), daemon=True,
-                                        name="kf-stepper-run")
-        self._thread.start()
-        if wait:
-            self._thread.join()
-        return self._thread
-
-    def cancel(self, *, wait: bool = True):
-        """Stop a run to the end (the steps computed so far are kept)."""
-        self._cancel.set()
-        t = self._thread
-        if wait and t is not None and t.is_alive() and t is not threading.current_thread():
-            t.join(timeout=30)
+        return self._start_thread(self._run, (on_done,), name="kf-stepper-run", wait=wait)
 
 
 # ---------------------------------------------------------------------------
 # Maps
 # ---------------------------------------------------------------------------
-class MapState(param.Parameterized):
+class MapState(_BackgroundWork, param.Parameterized):
     """The open map store; open / build / save as, never losing the open map.
 
     Every failure (bad path, foreign or corrupt store, build error) sets
@@ -609,19 +621,9 @@ class MapState(param.Parameterized):
         self._cancel.clear()
         self.param.update(building=True, progress=0.0, message=f"building {out} from {src}...",
                           ok=True)
-        self._thread = threading.Thread(
-            target=self._build, args=(src, out, camera, params, overwrite, on_done),
-            daemon=True, name="kf-map-build")
-        self._thread.start()
-        if wait:
-            self._thread.join()
+        self._start_thread(self._build, (src, out, camera, params, overwrite, on_done),
+                           name="kf-map-build", wait=wait)
         return True
-
-    def cancel(self, *, wait: bool = True):
-        self._cancel.set()
-        t = self._thread
-        if wait and t is not None and t.is_alive() and t is not threading.current_thread():
-            t.join(timeout=60)
 
 
 # ---------------------------------------------------------------------------
@@ -741,7 +743,7 @@ class AnnotationState(param.Parameterized):
 # ---------------------------------------------------------------------------
 # Localization
 # ---------------------------------------------------------------------------
-class LocalizationState(param.Parameterized):
+class LocalizationState(_BackgroundWork, param.Parameterized):
     """Frames localized on the open map, and the similarity to every keyframe.
 
     Uses :class:`kfcore.localize.Localizer` (keyframe features computed once
@@ -915,15 +917,5 @@ class LocalizationState(param.Parameterized):
             self.groundtruth if frames is self.frames else None)
         self._cancel.clear()
         self.param.update(running=True, progress=0.0, message="localizing...")
-        self._thread = threading.Thread(target=self._run, args=(frames, gt, on_done), daemon=True,
-                                        name="kf-localize")
-        self._thread.start()
-        if wait:
-            self._thread.join()
-        return self._thread
-
-    def cancel(self, *, wait: bool = True):
-        self._cancel.set()
-        t = self._thread
-        if wait and t is not None and t.is_alive() and t is not threading.current_thread():
-            t.join(timeout=60)
+        return self._start_thread(self._run, (frames, gt, on_done), name="kf-localize",
+                                  wait=wait)
