@@ -8,6 +8,7 @@ the map's provenance and reads single frames at random (:meth:`FrameSource.read`
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 import hashlib
 import os
 from pathlib import Path
@@ -43,7 +44,7 @@ def _check_resize(resize):
     return int(w), int(h)
 
 
-class FrameSource:
+class FrameSource(ABC):
     """Frames of a video or an image folder, streamed.
 
     Iterating yields ``(index, image)``: ``image`` is ``(H, W)`` uint8 when
@@ -76,9 +77,9 @@ class FrameSource:
         return self.resize or self.native_size
 
     @property
+    @abstractmethod
     def n_frames(self) -> int | None:
         """Number of frames, or ``None`` when the container does not say."""
-        raise NotImplementedError
 
     def __len__(self) -> int:
         n = self.n_frames
@@ -86,16 +87,17 @@ class FrameSource:
             raise TypeError(f"{self.path}: the number of frames is not known before reading them")
         return n
 
+    @abstractmethod
     def __iter__(self) -> Iterator[tuple[int, np.ndarray]]:
-        raise NotImplementedError
+        """``(index, image)`` of every frame, in order, read lazily."""
 
+    @abstractmethod
     def read(self, index: int) -> np.ndarray:
         """Frame ``index`` (random access)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def sha256(self) -> str:
         """SHA-256 (hex) of the input, streamed: the video file, or the sorted image files."""
-        raise NotImplementedError
 
     def close(self) -> None:
         """Release open files (iteration reopens them)."""
