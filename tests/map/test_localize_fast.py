@@ -7,18 +7,12 @@ import numpy as np
 import pytest
 
 from kfcore.features import compute_features
-from kfcore.global_map import build_map
 from kfcore.localize import Localizer, localize_frames, shortlist_recall
 
 
 @pytest.fixture(scope="module")
-def setup():
-    from kfcore import sim
-
-    study = sim.simulate("tiny", run="study")
-    other = sim.simulate("tiny", run="localize")
-    gt0 = study.groundtruth[["x", "y", "heading"]].to_numpy(float)[0]
-    kmap = build_map(study, study.camera, workers=1, origin=gt0)
+def setup(tiny_map_and_runs):
+    kmap, _study, other = tiny_map_and_runs
     frames = [(i, other.render(i)) for i in range(0, len(other), 5)]
     return kmap, frames
 
