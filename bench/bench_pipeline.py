@@ -3,7 +3,7 @@
 Usage::
 
     .venv/bin/python bench/bench_pipeline.py [--preset paper-site] [--workers 2]
-        [--repeats 3] [--localize-frames 300] [--shortlist 16] [--json]
+        [--repeats 3] [--localize-frames 300] [--shortlist 8] [--max-searches 3] [--json]
 
 The preset's study and localization runs are rendered once into a cache
 folder (``$KFMAP_CACHE`` or ``~/.cache/kfmap/bench``, not timed), then:
@@ -17,7 +17,12 @@ folder (``$KFMAP_CACHE`` or ``~/.cache/kfmap/bench``, not timed), then:
 - ``localize_fps``: frames per second of :func:`kfcore.localize.localize_frames`
   over the first ``--localize-frames`` frames of the localization run, with the
   same workers, median over repeats (the keyframe features are computed before
-  the clock starts).
+  the clock starts), with the localizer's defaults (``--shortlist 8
+  --max-searches 3``);
+- ``exact_localize_fps``: the same frames with the exact comparison (shortlist
+  16, no search limit, 200 vote features), alternating with the runs above;
+  ``ratio_fps_vs_exact``, and how often the two pick the same keyframe
+  (``same_keyframe_as_exact``) and how far their positions differ at most.
 
 Targets of issue 4: build <= 30 s, peak memory <= 1 GB, localization >= 30
 frames/s on this 2-core machine. Timings are noisy on a shared machine.
@@ -35,6 +40,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -100,7 +106,12 @@ def main(argv=None) -> int:
     ap.add_argument("--build-repeats", dest="build_repeats", type=int, default=None,
                     help="build repeats (default: --repeats)")
     ap.add_argument("--localize-frames", dest="localize_frames", type=int, default=300)
-    ap.add_argument("--shortlist", type=int, default=16)
+    ap.add_argument("--shortlist", type=int, default=8, help="0 = every keyframe")
+    ap.add_argument("--max-searches", dest="max_searches", type=int, default=3,
+                    help="0 = no limit (the exact best of the shortlist)")
+    ap.add_argument("--no-exact-peer", dest="exact_peer", action="store_false",
+                    help="skip the peer run of the exact comparison (shortlist 16, no limit, "
+                         "200 vote features)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
@@ -117,17 +128,22 @@ def main(argv=None) -> int:
         peaks.append(mem.peak)
     child_maxrss_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
 
-    loc = Localizer(kmap, shortlist=args.shortlist or None)
+    loc = Localizer(kmap, shortlist=args.shortlist or None, max_searches=args.max_searches or None)
+    exact = Localizer(kmap, shortlist=16, max_searches=None, vote_features=200)
     frames = []
     for i, img in open_frames(other / "frames"):
         if i >= args.localize_frames:
             break
         frames.append((i, img))
-    fps = []
-    for _ in range(args.repeats):
+    fps, fps_exact = [], []
+    for _ in range(args.repeats):         # the two configurations alternate: same noise
         t = time.perf_counter()
         run = localize_frames(loc, frames, workers=args.workers)
         fps.append(len(frames) / (time.perf_counter() - t))
+        if args.exact_peer:
+            t = time.perf_counter()
+            run_exact = localize_frames(exact, frames, workers=args.workers)
+            fps_exact.append(len(frames) / (time.perf_counter() - t))
     out = {
         "preset": args.preset, "size": args.size, "workers": args.workers,
         "repeats": args.repeats, "build_repeats": args.build_repeats or args.repeats,
@@ -136,12 +152,25 @@ def main(argv=None) -> int:
         "build_s_all": builds, "peak_rss_mb": max(peaks) / 2 ** 20,
         "ru_maxrss_children_mb": child_maxrss_kb / 1024.0,
         "localize_frames": len(frames), "shortlist": loc.shortlist,
+        "max_searches": loc.max_searches, "vote_features": loc.vote_features,
         "localize_fps": statistics.median(fps), "localize_fps_all": fps,
         "localized_share": float(run.localized.mean()),
         "mean_full_matches_per_frame": float(run.n_full_matches.mean()),
+        "mean_subblock_searches_per_frame": float(run.n_searches.mean()),
         "mean_keyframes_compared_per_frame": float(run.n_compared.mean()),
         "cpu_count": os.cpu_count(),
     }
+    if args.exact_peer:
+        same = run.keyframe == run_exact.keyframe
+        both = run.localized & run_exact.localized
+        out.update({
+            "exact_localize_fps": statistics.median(fps_exact),
+            "exact_localize_fps_all": fps_exact,
+            "ratio_fps_vs_exact": statistics.median(fps) / statistics.median(fps_exact),
+            "same_keyframe_as_exact": float(same.mean()),
+            "position_difference_to_exact_max_m": float(np.nanmax(np.hypot(
+                *(run.poses[both, :2] - run_exact.poses[both, :2]).T))) if both.any() else None,
+        })
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -152,7 +181,14 @@ def main(argv=None) -> int:
               f", largest worker {out['ru_maxrss_children_mb']:.0f} MB")
         print(f"localization {out['localize_fps']:.1f} frames/s (median; target >= 30) with "
               f"{args.workers} workers, shortlist {loc.shortlist}, "
-              f"{out['mean_full_matches_per_frame']:.1f} full matches per frame")
+              f"{out['mean_subblock_searches_per_frame']:.1f} subblock searches per frame "
+              f"({out['mean_full_matches_per_frame']:.1f} to the end)")
+        if args.exact_peer:
+            print(f"exact comparison (shortlist 16, no search limit): "
+                  f"{out['exact_localize_fps']:.1f} frames/s in the same run; ratio "
+                  f"{out['ratio_fps_vs_exact']:.2f}; same keyframe on "
+                  f"{100 * out['same_keyframe_as_exact']:.1f} % of frames, positions differ by "
+                  f"at most {out['position_difference_to_exact_max_m']:.4f} m")
     return 0
 
 

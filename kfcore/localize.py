@@ -16,25 +16,43 @@ kidnapped robot is found again on its first frame after landing):
 Shortlist
 ---------
 ``shortlist=N`` compares only the ``N`` keyframes that receive the most votes
-from the frame's ORB descriptors: each of the frame's (strongest) descriptors
-votes once for every keyframe among its ``vote_neighbours`` nearest keyframe
-descriptors within ``vote_max_distance`` bits (one brute-force Hamming search
-against the stacked keyframe descriptors). When the best ``S`` of the
+from the frame's ORB descriptors: each of the frame's (``vote_features``
+strongest) descriptors votes once for every keyframe among its
+``vote_neighbours`` nearest keyframe descriptors within ``vote_max_distance``
+bits (one brute-force Hamming search against the stacked descriptors of the
+keyframes, their ``vote_features`` strongest each). When the best ``S`` of the
 shortlist is below ``min_similarity`` the remaining keyframes are compared
 too, so the shortlist never turns a localizable frame into "not localized".
 :func:`shortlist_recall` measures whether the shortlist ever drops the
 keyframe the full comparison picks.
 
-Within the shortlist the comparison is staged, and exact: the cheap stages
-of every shortlisted keyframe run first (:func:`kfcore.match.prepare_match`:
-descriptor matches, ceiling points, rigid fit, overlap), each giving an upper
-bound of its ``S`` (the number of blocks its subblock search would search:
-``N_k`` counts a subset of them and ``r <= 1``). The subblock searches then run
-in decreasing order of that bound and stop being run as soon as the bound
-falls below the best ``S`` found: those keyframes cannot win, so the winner and
-its ``S`` are those of matching every shortlisted keyframe in full
-(``skip_by_bound=False`` turns this off; without a shortlist every keyframe
-is matched in full, the reference the shortlist is measured against).
+Staged comparison within the shortlist
+--------------------------------------
+1. The cheap stages of every shortlisted keyframe run first
+   (:func:`kfcore.match.align_match`: descriptor matches, ceiling points,
+   rigid fit).
+2. The keyframes are then taken in decreasing number of ceiling points (of
+   the cheap figures, the best predictor of ``S``, so that a high ``S`` is
+   found early). Each has an upper bound of its ``S``: before its overlap is
+   extracted, the grid blocks that may lie inside the overlap; after it, the
+   blocks to search (``N_k`` counts a subset of them and ``r <= 1``); during
+   its subblock search, the blocks matched so far plus those left. As soon as
+   the bound falls below the best ``S`` found, the keyframe cannot win and
+   its remaining stages are skipped (its search is abandoned part-way). This
+   is exact: the winner and its ``S`` are those of matching every
+   shortlisted keyframe in full.
+3. ``max_searches=M`` (the default, 3) also stops after ``M`` subblock
+   searches (abandoned ones included) once the best ``S`` reaches
+   ``min_similarity``: the winner is then the best of the ``M`` keyframes with
+   the most ceiling points that were not ruled out, no longer always the best
+   of the whole shortlist. On the demo buildings it picks the same keyframe
+   as the exact comparison on about nine frames in ten, and the other times a
+   keyframe whose pose differs by well under a centimetre (README, "Speed");
+   ``max_searches=None`` keeps the exact best of the shortlist.
+
+``skip_by_bound=False`` turns steps 2 and 3 off (every shortlisted keyframe is
+matched in full); without a shortlist every keyframe is matched in full, the
+reference the shortlist is measured against.
 """
 
 from __future__ import annotations
@@ -107,11 +125,15 @@ class FrameLocalization:
         The full match with the best keyframe (only with ``keep_match=True``).
     skipped : numpy.ndarray or None
         Keyframes whose cheap stages ran but whose subblock search was skipped
-        because their upper bound of ``S`` was below the best ``S`` already
-        found (they cannot win); their ``similarities`` entry is NaN.
+        or abandoned because their upper bound of ``S`` fell below the best
+        ``S`` already found (they cannot win), or because ``max_searches`` was
+        reached; their ``similarities`` entry is NaN.
     upper_bounds : numpy.ndarray, (K,) or None
-        That bound per keyframe (NaN where the cheap stages did not run; None
-        when every compared keyframe was matched in full).
+        The tightest bound of ``S`` known per keyframe (NaN where the cheap
+        stages did not run; None when every compared keyframe was matched in
+        full).
+    n_searches : int
+        Subblock searches run (completed or abandoned part-way).
     """
 
     frame_index: int
@@ -128,6 +150,7 @@ class FrameLocalization:
     match: object | None = None
     skipped: np.ndarray | None = None
     upper_bounds: np.ndarray | None = None
+    n_searches: int = 0
 
 
 class Localizer:
@@ -149,18 +172,22 @@ class Localizer:
     vote_max_distance : int
         Largest Hamming distance (bits) of a vote.
     skip_by_bound : bool
-        With the shortlist (without one every keyframe is matched in full): run
-        the cheap stages of every shortlisted keyframe first
-        (:func:`kfcore.match.prepare_match`), then the subblock search in
-        decreasing order of their upper bound of ``S``, skipping keyframes
-        whose bound is below the best ``S`` found. Exact: the winner and its
-        ``S`` are those of matching every compared keyframe in full.
+        With the shortlist (without one every keyframe is matched in full):
+        the staged comparison of the module docstring, which skips or abandons
+        keyframes whose upper bound of ``S`` falls below the best ``S`` found.
+        Exact: the winner and its ``S`` are those of matching every compared
+        keyframe in full.
+    max_searches : int or None
+        With ``skip_by_bound``: at most this many subblock searches per frame
+        once the best ``S`` reaches ``min_similarity`` (see the module
+        docstring); None: no limit (the exact best of the shortlist).
     """
 
     def __init__(self, kmap: KeyframeMap, params=None, *,
-                 min_similarity: float = DEFAULT_MIN_SIMILARITY, shortlist: int | None = 16,
-                 vote_features: int = 200, vote_neighbours: int = 4,
-                 vote_max_distance: int = 64, skip_by_bound: bool = True):
+                 min_similarity: float = DEFAULT_MIN_SIMILARITY, shortlist: int | None = 8,
+                 vote_features: int = 128, vote_neighbours: int = 4,
+                 vote_max_distance: int = 64, skip_by_bound: bool = True,
+                 max_searches: int | None = 3):
         from kfcore.features import compute_features
 
         if not isinstance(kmap, KeyframeMap):
@@ -173,6 +200,15 @@ class Localizer:
                                       or not isinstance(shortlist, (int, np.integer))
                                       or shortlist < 1):
             raise ValueError(f"shortlist must be a positive integer or None, got {shortlist!r}")
+        if max_searches is not None and (isinstance(max_searches, bool)
+                                         or not isinstance(max_searches, (int, np.integer))
+                                         or max_searches < 1):
+            raise ValueError("max_searches must be a positive integer or None (no limit), "
+                             f"got {max_searches!r}")
+        for name, value in (("vote_features", vote_features),
+                            ("vote_neighbours", vote_neighbours)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
         self.kmap = kmap
         self.camera: Camera = kmap.camera
         self.params = params_of_map(kmap) if params is None else params
@@ -181,6 +217,7 @@ class Localizer:
         self.vote_neighbours = int(vote_neighbours)
         self.vote_max_distance = int(vote_max_distance)
         self.skip_by_bound = bool(skip_by_bound)
+        self.max_searches = None if max_searches is None else int(max_searches)
         with single_threaded_opencv():
             self.features = [compute_features(img, self.params) for img in kmap.images]
         k = len(kmap)
@@ -267,7 +304,7 @@ class Localizer:
 
     def _localize(self, image, *, frame_index, features, keep_match, shortlist):
         from kfcore.features import compute_features
-        from kfcore.match import complete_match, match, prepare_match
+        from kfcore.match import align_match, complete_match, match, prepare_overlap
 
         img = self.check_frame(image, name=f"frame {frame_index}")
         feats = compute_features(img, self.params) if features is None else features
@@ -285,6 +322,7 @@ class Localizer:
 
         bounds = np.full(k, np.nan)
         skipped: list[int] = []
+        searches = [0]
         order_seen: list[int] = []
         # the bound is used with the shortlist only: without one, every keyframe is matched
         # in full (the reference the shortlist is measured against)
@@ -295,29 +333,51 @@ class Localizer:
                 for i in indices:
                     res = match(self.kmap.images[i], img, self.camera, self.params,
                                 features_a=self.features[i], features_b=feats)
+                    searches[0] += res.blocks is not None
                     sims[i] = float(res.similarity)
                     results[int(i)] = res
                     order_seen.append(int(i))
                 return
-            # cheap stages first; S <= upper_bound (blocks to search), so a keyframe whose
-            # bound is below the best S found cannot win: its SAD search is skipped
-            prepared = []
+            # the cheap stages first (descriptor matches, ceiling points, rigid fit), then the
+            # keyframes in decreasing number of ceiling points (the cheap figure that best
+            # predicts S, so a high best S is found early); a keyframe whose upper bound of S
+            # falls below the best S found cannot win: its overlap stage or its subblock
+            # search is skipped, or abandoned part-way (complete_match's must_reach)
+            aligned = []
             for i in indices:
-                prep = prepare_match(None, None, self.camera, self.params,
-                                     features_a=self.features[i], features_b=feats)
-                bounds[i] = prep.upper_bound
-                prepared.append((int(i), prep))
-            prepared.sort(key=lambda item: -item[1].upper_bound)     # stable: votes order
-            for i, prep in prepared:
+                prep = align_match(None, None, self.camera, self.params,
+                                   features_a=self.features[i], features_b=feats)
+                aligned.append((int(i), prep))
+            aligned.sort(key=lambda item: -item[1].result.n_ceiling_points)   # stable: votes
+            n_searches = 0
+            for i, prep in aligned:
                 best_so_far = np.nanmax(sims) if results else -np.inf
-                if prep.upper_bound * (1.0 + 1e-9) < best_so_far:
+                if self.max_searches is not None and n_searches >= self.max_searches \
+                        and best_so_far >= self.min_similarity:
                     skipped.append(i)
                     order_seen.append(i)
                     continue
-                res = complete_match(prep)
+                bounds[i] = prep.upper_bound            # before the overlap: blocks inside
+                if bounds[i] * (1.0 + 1e-9) < best_so_far:
+                    skipped.append(i)
+                    order_seen.append(i)
+                    continue
+                prepare_overlap(prep)
+                bounds[i] = prep.upper_bound            # blocks to search
+                if bounds[i] * (1.0 + 1e-9) < best_so_far:
+                    skipped.append(i)
+                    order_seen.append(i)
+                    continue
+                res = complete_match(prep, must_reach=best_so_far if best_so_far > 0 else None)
+                n_searches += 1
+                searches[0] += 1
+                order_seen.append(i)
+                if res is None:                         # abandoned: S < best_so_far
+                    bounds[i] = prep.upper_bound
+                    skipped.append(i)
+                    continue
                 sims[i] = float(res.similarity)
                 results[i] = res
-                order_seen.append(i)
 
         run(first)
         fell_back = False
@@ -336,7 +396,8 @@ class Localizer:
                                      keyframe=best, similarity=s, relative_pose=rel,
                                      similarities=sims, compared=compared, votes=votes,
                                      fell_back=fell_back, match=res if keep_match else None,
-                                     skipped=np.array(skipped, np.int64), upper_bounds=ub)
+                                     skipped=np.array(skipped, np.int64), upper_bounds=ub,
+                                     n_searches=searches[0])
         if s <= 0:
             reason = f"no keyframe matches (best: {res.reason or 'S = 0'})"
         else:
@@ -347,7 +408,8 @@ class Localizer:
                                  relative_pose=rel, similarities=sims, compared=compared,
                                  votes=votes, reason=reason, fell_back=fell_back,
                                  match=res if keep_match else None,
-                                 skipped=np.array(skipped, np.int64), upper_bounds=ub)
+                                 skipped=np.array(skipped, np.int64), upper_bounds=ub,
+                                     n_searches=searches[0])
 
 
 @dataclass
@@ -370,8 +432,10 @@ class LocalizationRun:
         ``S`` against every keyframe (NaN: not compared).
     n_compared : (N,) int64
         Keyframes compared per frame (full matches plus those ruled out by the bound).
+    n_searches : (N,) int64
+        Subblock searches run per frame (completed or abandoned part-way).
     n_full_matches : (N,) int64
-        Full matches (subblock searches) run per frame.
+        Keyframes matched to the end per frame (compared minus skipped).
     fell_back : (N,) bool
         Shortlist was not enough and every keyframe was compared.
     reasons : list of str or None
@@ -391,6 +455,7 @@ class LocalizationRun:
     min_similarity: float
     cancelled: bool = False
     n_full_matches: np.ndarray | None = None
+    n_searches: np.ndarray | None = None
 
     def __len__(self):
         return int(self.frame_index.size)
@@ -532,6 +597,7 @@ def localize_frames(localizer: Localizer, source, *, timestamps=None, workers: i
         similarity=np.array([l.similarity for l in out], np.float64),
         similarities=np.stack([l.similarities for l in out]) if out else np.zeros((0, k)),
         n_compared=np.array([l.compared.size for l in out], np.int64),
+        n_searches=np.array([l.n_searches for l in out], np.int64),
         n_full_matches=np.array([l.compared.size - (0 if l.skipped is None else l.skipped.size)
                                  for l in out], np.int64),
         fell_back=np.array([l.fell_back for l in out], dtype=bool),
@@ -555,9 +621,13 @@ class ShortlistRecall:
     rank_of_best : numpy.ndarray
         Rank (0 = most votes) of the full winner among the votes, per frame.
     n_same_choice : int or None
-        Frames on which the localizer as configured (shortlist, and the bound
-        that skips keyframes which cannot win) picks the full comparison's
-        keyframe with the same ``S`` and the same pose.
+        Frames on which the localizer as configured (shortlist, bounds,
+        ``max_searches``) picks the full comparison's keyframe with the same
+        ``S`` and the same pose.
+    pose_difference_m : numpy.ndarray or None
+        Per frame checked, the distance between the position the localizer
+        as configured gives and the full comparison's (NaN where the
+        configured localizer does not localize the frame).
     """
 
     n_frames: int
@@ -566,6 +636,7 @@ class ShortlistRecall:
     shortlist: int
     rank_of_best: np.ndarray
     n_same_choice: int | None = None
+    pose_difference_m: np.ndarray | None = None
 
     @property
     def recall(self) -> float:
@@ -590,7 +661,7 @@ def shortlist_recall(localizer: Localizer, source, *, every: int = 1, workers: i
     full = copy.copy(localizer)
     full.shortlist = None
     run = localize_frames(full, items, workers=workers, tqdm_bar=tqdm_bar)
-    kept, misses, ranks, same = 0, [], [], 0
+    kept, misses, ranks, same, diffs = 0, [], [], 0, []
     for j, (idx, img) in enumerate(items):
         if not run.localized[j]:
             continue
@@ -602,6 +673,8 @@ def shortlist_recall(localizer: Localizer, source, *, every: int = 1, workers: i
             fast = localizer.localize(img, frame_index=idx, features=feats)
         same += int(fast.localized and fast.similarity == best
                     and np.array_equal(fast.pose, run.poses[j]))
+        diffs.append(float(np.hypot(*(fast.pose[:2] - run.poses[j, :2])))
+                     if fast.localized else math.nan)
         order = np.argsort(-votes, kind="stable")
         rank = int(np.flatnonzero(sims[order] >= best)[0])
         ranks.append(rank)
@@ -612,4 +685,4 @@ def shortlist_recall(localizer: Localizer, source, *, every: int = 1, workers: i
             misses.append((int(idx), int(run.keyframe[j]), int(short[np.nanargmax(sims[short])])))
     return ShortlistRecall(n_frames=len(ranks), n_kept=kept, misses=misses,
                            shortlist=localizer.shortlist, rank_of_best=np.array(ranks, np.int64),
-                           n_same_choice=same)
+                           n_same_choice=same, pose_difference_m=np.array(diffs, np.float64))

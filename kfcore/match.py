@@ -23,15 +23,16 @@ from kfcore.camera import Camera
 from kfcore.ceiling_points import CeilingPoints, find_ceiling_points
 from kfcore.features import FeatureMatches, Features, compute_features, match_features
 from kfcore.images import working_size
-from kfcore.mismatch import classify_blocks
-from kfcore.overlap import Overlap, extract_overlap
+from kfcore.mismatch import classify_blocks, mismatch_threshold
+from kfcore.overlap import Overlap, blocks_possibly_inside, extract_overlap
 from kfcore.params import MatchParams
 from kfcore.rigid_fit import RigidFit, fit_rigid_robust
 from kfcore.similarity import similarity as _similarity
-from kfcore.subblocks import SearchableBlocks, Subblocks, rebuild_subblocks, searchable_blocks
+from kfcore.subblocks import (SearchableBlocks, Subblocks, block_grid, rebuild_subblocks,
+                              searchable_blocks)
 
-__all__ = ["MatchResult", "PreparedMatch", "complete_match", "match", "prepare_match",
-           "working_camera"]
+__all__ = ["MatchResult", "PreparedMatch", "align_match", "complete_match", "match",
+           "prepare_match", "prepare_overlap", "working_camera"]
 
 
 @dataclass(eq=False)
@@ -238,22 +239,42 @@ class PreparedMatch:
     Attributes
     ----------
     result : MatchResult
-        Filled up to the overlap (``blocks`` is None); ``reason`` already set
+        Filled up to the rigid fit (:func:`align_match`) or up to the overlap
+        (:func:`prepare_match`); ``blocks`` is None. ``reason`` already set
         when the match stops before the subblocks (then ``S == 0``).
     searchable : SearchableBlocks or None
-        The blocks the subblock stage will search (None when it will not run).
+        The blocks the subblock stage will search (None until the overlap
+        stage ran, and when it will not run).
+    bound : float or None
+        A tighter bound of ``S`` left by a subblock search that
+        :func:`complete_match` abandoned (``must_reach``); None otherwise.
     """
 
     result: MatchResult
     searchable: SearchableBlocks | None = None
+    bound: float | None = None
 
     @property
     def upper_bound(self) -> float:
-        """An upper bound of the final ``S``: the number of blocks to search
-        (``N_k`` counts a subset of them and ``r <= 1``); 0 when the match stops early."""
-        if self.result.reason is not None or self.searchable is None:
+        """An upper bound of the final ``S``; 0 when the match stops early.
+
+        After the overlap stage: the number of blocks to search (``N_k``
+        counts a subset of them and ``r <= 1``). Before it (right after
+        :func:`align_match`): the grid blocks that may lie inside the overlap
+        (:func:`kfcore.overlap.blocks_possibly_inside`), a looser bound that
+        needs no warping. An abandoned search leaves the smaller ``bound``.
+        """
+        res = self.result
+        if res.reason is not None or res.fit is None:
             return 0.0
-        return float(self.searchable.n_todo)
+        if self.bound is not None:
+            return float(self.bound)
+        if self.searchable is not None:
+            return float(self.searchable.n_todo)
+        params, fa = res.params, res.features_a
+        origins, _ = block_grid(fa.image.shape, params.block_shape)
+        return float(blocks_possibly_inside(res.fit.matrix_px, fa.image.shape, origins,
+                                            params.block_shape).sum())
 
 
 def prepare_match(frame_a, frame_b, camera: Camera, params: MatchParams | None = None, *,
@@ -263,6 +284,18 @@ def prepare_match(frame_a, frame_b, camera: Camera, params: MatchParams | None =
 
     ``complete_match(prepare_match(...))`` is ``match(...)``, result for result.
     Same parameters and errors as :func:`match`.
+    """
+    return prepare_overlap(align_match(frame_a, frame_b, camera, params,
+                                       features_a=features_a, features_b=features_b))
+
+
+def align_match(frame_a, frame_b, camera: Camera, params: MatchParams | None = None, *,
+                features_a: Features | None = None,
+                features_b: Features | None = None) -> PreparedMatch:
+    """The stages of :func:`match` up to the rigid fit (descriptor matches, ceiling points).
+
+    No pixel is warped yet; :func:`prepare_overlap` (or :func:`complete_match`
+    directly) goes on from here. Same parameters and errors as :func:`match`.
     """
     params = MatchParams() if params is None else params
     if not isinstance(params, MatchParams):
@@ -315,34 +348,72 @@ def prepare_match(frame_a, frame_b, camera: Camera, params: MatchParams | None =
     result.fit = fit
     result.relative_pose = fit.relative_pose
 
-    overlap = extract_overlap(fa.image_u8, fb.image_u8, fit.matrix_px)
+    return PreparedMatch(result)
+
+
+def prepare_overlap(prepared: PreparedMatch) -> PreparedMatch:
+    """The overlap stage of an :func:`align_match` result: A warped into B, the blocks to search.
+
+    Returns ``prepared``, completed in place (unchanged when the match already
+    stopped, or when the overlap stage already ran).
+    """
+    if not isinstance(prepared, PreparedMatch):
+        raise ValueError(f"prepare_overlap needs a PreparedMatch, got {type(prepared).__name__}")
+    result = prepared.result
+    if result.reason is not None or result.fit is None or result.overlap is not None:
+        return prepared
+    params, fa, fb = result.params, result.features_a, result.features_b
+    overlap = extract_overlap(fa.image_u8, fb.image_u8, result.fit.matrix_px)
     result.overlap = overlap
     if overlap.fraction < params.min_overlap:
         result.reason = (f"overlap too small: {100 * overlap.fraction:.1f} % of the frame < "
                          f"{100 * params.min_overlap:.1f} %")
-        return PreparedMatch(result)
+        return prepared
+    prepared.searchable = searchable_blocks(overlap, block_shape=params.block_shape,
+                                            texture_threshold=params.texture_threshold)
+    return prepared
 
-    return PreparedMatch(result, searchable_blocks(overlap, block_shape=params.block_shape,
-                                                   texture_threshold=params.texture_threshold))
 
+def complete_match(prepared: PreparedMatch, *,
+                   must_reach: float | None = None) -> MatchResult | None:
+    """The overlap (when not run yet), subblock, mismatch and similarity stages.
 
-def complete_match(prepared: PreparedMatch) -> MatchResult:
-    """The subblock, mismatch and similarity stages of a :func:`prepare_match` result.
+    Parameters
+    ----------
+    prepared : PreparedMatch
+        From :func:`prepare_match` or :func:`align_match`.
+    must_reach : float, optional
+        Give up as soon as ``S`` can no longer reach this value: the blocks
+        are searched in parts, and after each part ``S <= N_k <=`` (blocks
+        matched so far + blocks left); once that bound is below
+        ``must_reach`` the search stops, ``prepared.bound`` keeps the bound
+        and None is returned. Localization passes the best ``S`` found so far.
 
-    Returns the :class:`MatchResult` of :func:`match` (the prepared result,
-    completed in place; a result that stopped early is returned as it is).
+    Returns
+    -------
+    MatchResult or None
+        The :class:`MatchResult` of :func:`match` (the prepared result,
+        completed in place; a result that stopped early is returned as it
+        is), or None when ``must_reach`` could not be reached.
     """
     if not isinstance(prepared, PreparedMatch):
         raise ValueError(f"complete_match needs a PreparedMatch, got {type(prepared).__name__}")
+    prepare_overlap(prepared)
     result = prepared.result
     if result.reason is not None or prepared.searchable is None or result.blocks is not None:
         return result
     params, wcam, overlap = result.params, result.working_camera, result.overlap
     fb = result.features_b
-    blocks, rebuilt, rebuilt_mask = rebuild_subblocks(
+    stop, stop_after = None, ()
+    if must_reach is not None:
+        stop, stop_after = _stop_below(prepared, float(must_reach))
+    rebuilt = rebuild_subblocks(
         overlap, fb.image_u8, block_shape=params.block_shape, search_radius=params.search_radius,
         sad_method=params.sad_method, texture_threshold=params.texture_threshold,
-        searchable=prepared.searchable)
+        searchable=prepared.searchable, stop=stop, stop_after=stop_after)
+    if rebuilt is None:
+        return None
+    blocks, rebuilt, rebuilt_mask = rebuilt
     blocks = classify_blocks(blocks, wcam, dh_deg=params.mismatch_dh_deg,
                              dx_px=params.mismatch_dx_px, dy_px=params.mismatch_dy_px)
     result.blocks, result.rebuilt_a, result.rebuilt_mask = blocks, rebuilt, rebuilt_mask
@@ -359,3 +430,36 @@ def complete_match(prepared: PreparedMatch) -> MatchResult:
         return result
     result.similarity = float(sim.similarity)
     return result
+
+
+def _stop_below(prepared: PreparedMatch, must_reach: float):
+    """``stop`` and ``stop_after`` of :func:`rebuild_subblocks`: ``S`` can no longer reach
+    ``must_reach``.
+
+    The bound (matched so far + blocks left) falls below ``must_reach`` only
+    once more than ``gap = n_todo - must_reach`` blocks were not matched, so
+    the first check comes after ``gap + 1`` blocks, two more a third and two
+    thirds of the way through the rest.
+    """
+    result = prepared.result
+    params, wcam = result.params, result.working_camera
+    origins, _ = block_grid(result.overlap.warped_a.shape, params.block_shape)
+    m, n = params.block_shape
+    centres = np.column_stack([origins[:, 1] + (n - 1) / 2.0, origins[:, 0] + (m - 1) / 2.0])
+    thr = mismatch_threshold(centres - wcam.principal_point, dh_deg=params.mismatch_dh_deg,
+                             dx_px=params.mismatch_dx_px, dy_px=params.mismatch_dy_px)
+    n_todo = prepared.searchable.n_todo
+    first = max(int(math.floor(n_todo - must_reach / (1.0 + 1e-9))) + 1, 1)
+    rest = n_todo - first
+    stop_after = (first, first + rest // 3, first + 2 * rest // 3) if rest > 0 else ()
+
+    def stop(done, displacement, valid):
+        # the classification of kfcore.mismatch.classify_blocks, on the blocks searched so far
+        matched = valid & ~(np.abs(displacement) > thr[done]).any(axis=1)
+        bound = int(matched.sum()) + (n_todo - done.size)
+        if bound * (1.0 + 1e-9) < must_reach:
+            prepared.bound = float(bound)
+            return True
+        return False
+
+    return stop, stop_after

@@ -15,7 +15,7 @@ import functools
 import cv2
 import numpy as np
 
-__all__ = ["Overlap", "extract_overlap", "coverage_mask"]
+__all__ = ["Overlap", "extract_overlap", "coverage_mask", "blocks_possibly_inside"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,3 +138,47 @@ def extract_overlap(image_a: np.ndarray, image_b: np.ndarray, matrix_px, *,
     warped[~mask] = 0
     return Overlap(warped_a=warped, mask=mask, matrix_px=m, fraction=float(mask.mean()),
                    shape_a=(int(image_a.shape[0]), int(image_a.shape[1])), border=float(border))
+
+
+def blocks_possibly_inside(matrix_px, shape_a: tuple[int, int], origins, block_shape, *,
+                           border: float = 0.0, slack: float = 1e-2) -> np.ndarray:
+    """Blocks of B's frame that may lie fully inside the overlap, without warping.
+
+    The overlap is the pre-image of A's rectangle, a convex region, so a block
+    lies inside exactly when its four corner pixels do. The corners are tested
+    with ``slack`` pixels to spare (more than the float32 rounding of
+    :func:`coverage_mask`), so every block inside the overlap mask of
+    :func:`extract_overlap` is flagged here: their count is an upper bound of
+    the blocks the subblock stage can search, known before any pixel is read.
+
+    Parameters
+    ----------
+    matrix_px : array_like, (2, 3)
+        Pixel map A -> B.
+    shape_a : (int, int)
+        ``(height, width)`` of A.
+    origins : ndarray, (K, 2)
+        Top-left ``(row, col)`` of the blocks in B's frame.
+    block_shape : (int, int)
+        ``(M, N)``.
+    border, slack : float
+        The border of :func:`extract_overlap`; the spare margin, pixels.
+
+    Returns
+    -------
+    ndarray, (K,) bool
+    """
+    inv = _invert(np.asarray(matrix_px, dtype=np.float64))
+    hs, ws = shape_a
+    m, n = block_shape
+    org = np.asarray(origins, dtype=np.float64)
+    inside = np.ones(org.shape[0], dtype=bool)
+    lo_u, hi_u = border - slack, ws - 1 - border + slack
+    lo_v, hi_v = border - slack, hs - 1 - border + slack
+    for dv in (0, m - 1):
+        for du in (0, n - 1):
+            u, v = org[:, 1] + du, org[:, 0] + dv
+            su = inv[0, 0] * u + inv[0, 1] * v + inv[0, 2]
+            sv = inv[1, 0] * u + inv[1, 1] * v + inv[1, 2]
+            inside &= (su >= lo_u) & (su <= hi_u) & (sv >= lo_v) & (sv <= hi_v)
+    return inside

@@ -59,6 +59,7 @@ by whole-block sums, then tile sums, then exact SADs.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 import numbers
 
@@ -66,7 +67,7 @@ import cv2
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-__all__ = ["BlockSearch", "search_blocks", "candidate_positions_ok", "METHODS"]
+__all__ = ["BlockSearch", "BlockSearcher", "search_blocks", "candidate_positions_ok", "METHODS"]
 
 METHODS = ("full", "fast")
 
@@ -295,34 +296,75 @@ def search_blocks(image_a, image_b, origins, block_shape, *, radius: int | None 
     >>> found.displacement.tolist(), found.sad.tolist()
     ([[2, -3], [2, -3]], [0.0, 0.0])
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    image_a = _check_image(image_a, "image_a")
-    image_b = _check_image(image_b, "image_b")
-    if image_a.shape != image_b.shape:
-        raise ValueError(f"image_a has shape {image_a.shape}, image_b has shape "
-                         f"{image_b.shape}; they must be the same")
-    block = _check_block_shape(block_shape, image_a.shape)
-    org = _check_origins(origins, image_a.shape, block)
-    radius = _check_radius(radius)
-    mask = _check_valid_b(valid_b, image_b.shape)
+    return BlockSearcher(image_a, image_b, block_shape, radius=radius, method=method,
+                         valid_b=valid_b).search(origins)
 
-    if org.shape[0] == 0:
-        empty = np.zeros(0, np.int64)
-        return BlockSearch(np.zeros((0, 2), np.int64), np.zeros(0, np.float64),
-                           np.zeros(0, bool), empty, method, radius, org, block, empty.copy())
-    ok = candidate_positions_ok(image_b.shape, block, mask)
-    if method == "full":
-        if radius is None:
-            disp, sad, nc = _full_exhaustive(image_a, image_b, org, block, ok)
+
+class BlockSearcher:
+    """:func:`search_blocks` on one image pair, for several sets of blocks.
+
+    The inputs are checked, and the candidate mask, integral images and tile
+    sums of B computed, once; each :meth:`search` then costs only its blocks.
+    The result of a block does not depend on the other blocks searched with it,
+    so searching the blocks in several calls gives what one call gives.
+
+    Parameters
+    ----------
+    image_a, image_b, block_shape, radius, method, valid_b
+        As for :func:`search_blocks`.
+
+    Raises
+    ------
+    ValueError
+        As :func:`search_blocks` (origins are checked by :meth:`search`).
+    """
+
+    def __init__(self, image_a, image_b, block_shape, *, radius: int | None = 8,
+                 method: str = "fast", valid_b=None):
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        image_a = _check_image(image_a, "image_a")
+        image_b = _check_image(image_b, "image_b")
+        if image_a.shape != image_b.shape:
+            raise ValueError(f"image_a has shape {image_a.shape}, image_b has shape "
+                             f"{image_b.shape}; they must be the same")
+        self.image_a, self.image_b = image_a, image_b
+        self.block = _check_block_shape(block_shape, image_a.shape)
+        self.radius = _check_radius(radius)
+        self.method = method
+        self._mask = _check_valid_b(valid_b, image_b.shape)
+        self._ok = None
+        self._arith = None
+
+    def search(self, origins) -> BlockSearch:
+        """The best displacement of each block at ``origins`` (see :func:`search_blocks`)."""
+        block, radius, method = self.block, self.radius, self.method
+        org = _check_origins(origins, self.image_a.shape, block)
+        if org.shape[0] == 0:
+            empty = np.zeros(0, np.int64)
+            return BlockSearch(np.zeros((0, 2), np.int64), np.zeros(0, np.float64),
+                               np.zeros(0, bool), empty, method, radius, org, block,
+                               empty.copy())
+        if self._ok is None:
+            self._ok = candidate_positions_ok(self.image_b.shape, block, self._mask)
+        ok = self._ok
+        if method == "full":
+            if radius is None:
+                disp, sad, nc = _full_exhaustive(self.image_a, self.image_b, org, block, ok)
+            else:
+                disp, sad, nc = _full_radius(self.image_a, self.image_b, org, block, radius, ok)
+            n_exact = nc.copy()
         else:
-            disp, sad, nc = _full_radius(image_a, image_b, org, block, radius, ok)
-        n_exact = nc.copy()
-    else:
-        disp, sad, nc, n_exact = _fast_search(image_a, image_b, org, block, radius, ok)
-    valid = np.isfinite(sad)
-    disp[~valid] = 0
-    return BlockSearch(disp, sad, valid, nc, method, radius, org, block, n_exact)
+            if self._arith is None:
+                self._arith = _Arithmetic(self.image_a, self.image_b, block)
+            arith = self._arith.for_origins(org)
+            if radius is None:
+                disp, sad, nc, n_exact = _fast_exhaustive(arith, org, ok)
+            else:
+                disp, sad, nc, n_exact = _fast_radius(arith, org, radius, ok)
+        valid = np.isfinite(sad)
+        disp[~valid] = 0
+        return BlockSearch(disp, sad, valid, nc, method, radius, org, block, n_exact)
 
 
 # --------------------------------------------------------------------------- full search
@@ -426,13 +468,6 @@ def _full_exhaustive(image_a, image_b, org, block, ok):
 
 # --------------------------------------------------------------------------- fast search
 
-def _fast_search(image_a, image_b, org, block, radius, ok):
-    arith = _Arithmetic(image_a, image_b, block, org)
-    if radius is None:
-        return _fast_exhaustive(arith, org, ok)
-    return _fast_radius(arith, org, radius, ok)
-
-
 class _Arithmetic:
     """Working copies, integral images and dtypes of one fast search.
 
@@ -441,7 +476,7 @@ class _Arithmetic:
     Anything else: float64 throughout.
     """
 
-    def __init__(self, image_a, image_b, block, org):
+    def __init__(self, image_a, image_b, block):
         self.block = block
         m, n = block
         self.integer = image_a.dtype == np.uint8 and image_b.dtype == np.uint8
@@ -468,8 +503,14 @@ class _Arithmetic:
                         * np.finfo(float).eps * scale)
         self._maps_b = {}
         self.blocks_b = sliding_window_view(self.b, block)
-        #: the blocks of A, (K, M, N), gathered once
-        self.blocks_a = sliding_window_view(self.a, block)[org[:, 0], org[:, 1]]
+        #: the blocks of A being searched, (K, M, N) (see :meth:`for_origins`)
+        self.blocks_a = None
+
+    def for_origins(self, org):
+        """This arithmetic (integral images and tile maps shared) for the blocks at ``org``."""
+        out = copy.copy(self)
+        out.blocks_a = sliding_window_view(self.a, self.block)[org[:, 0], org[:, 1]]
+        return out
 
     @staticmethod
     def _integral_int(img, big_image):

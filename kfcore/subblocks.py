@@ -24,7 +24,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from kfcore.overlap import Overlap
-from kfcore.sad import search_blocks
+from kfcore.sad import BlockSearcher
 
 __all__ = ["Subblocks", "SearchableBlocks", "block_grid", "rebuild_subblocks", "searchable_blocks",
            "gather_blocks", "STATUSES"]
@@ -207,11 +207,16 @@ def searchable_blocks(overlap: Overlap, *, block_shape=(16, 16),
     return SearchableBlocks(inside=inside, texture=texture, todo=todo, warped_u8=a8)
 
 
+#: the search order with ``stop``: every ``_SPREAD``-th block first (spread over the frame)
+_SPREAD = 5
+
+
 def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16, 16),
                       search_radius: int | None = 8, sad_method: str = "fast",
                       texture_threshold: float = 4.0,
                       searchable: SearchableBlocks | None = None,
-                      ) -> tuple[Subblocks, np.ndarray, np.ndarray]:
+                      stop=None, stop_after=(),
+                      ) -> tuple[Subblocks, np.ndarray, np.ndarray] | None:
     """Match the blocks of A's overlap region into B's, and rebuild A's overlap.
 
     Parameters
@@ -231,6 +236,18 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
     searchable : SearchableBlocks, optional
         :func:`searchable_blocks` of this overlap with the same block shape and
         texture threshold, when already computed (it is not recomputed).
+    stop : callable, optional
+        ``stop(done, displacement, valid) -> bool``, asked after each count
+        of searched blocks in ``stop_after``: ``done`` are the grid indices
+        searched so far, ``displacement`` ``(len(done), 2)`` and ``valid``
+        ``(len(done),)`` their results. When it returns True the search ends
+        there and None is returned (this is how localization abandons a
+        keyframe that can no longer win). With ``stop`` the blocks are
+        searched in an order spread over the frame (every 5th block of the
+        grid first, then the next, ...); a block's result does not depend on
+        the blocks searched with it.
+    stop_after : sequence of int
+        Counts of searched blocks after which ``stop`` is asked.
 
     Returns
     -------
@@ -241,10 +258,19 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
         frame (0 elsewhere; later blocks overwrite earlier ones where they overlap).
     rebuilt_mask : ndarray, (H, W) bool
         Pixels of ``rebuilt_a`` covered by a placed block.
+    None
+        When ``stop`` ended the search.
     """
     warped, mask = overlap.warped_a, overlap.mask
     if image_b.shape != warped.shape:
         raise ValueError(f"image_b has shape {image_b.shape}, warped A has {warped.shape}")
+    if stop is not None and not callable(stop):
+        raise ValueError(f"stop must be callable, got {type(stop).__name__}")
+    try:
+        cuts = sorted({int(c) for c in stop_after})
+    except (TypeError, ValueError):
+        raise ValueError(f"stop_after must be a sequence of block counts, got {stop_after!r}") \
+            from None
     block = (int(block_shape[0]), int(block_shape[1]))
     origins, grid = block_grid(warped.shape, block)
     k = origins.shape[0]
@@ -263,11 +289,22 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
     idx = np.flatnonzero(todo)
     b8 = _as_uint8(image_b)
     if idx.size:
-        found = search_blocks(a8, b8, origins[idx], block, radius=search_radius,
-                              method=sad_method, valid_b=mask)
-        displacement[idx] = found.displacement
-        sad[idx] = found.sad
-        searched[idx] = found.valid
+        searcher = BlockSearcher(a8, b8, block, radius=search_radius, method=sad_method,
+                                 valid_b=mask)
+        if stop is None:
+            parts = [idx]
+        else:
+            spread = np.concatenate([idx[j::_SPREAD] for j in range(_SPREAD)])
+            parts = np.split(spread, [c for c in cuts if 0 < c < idx.size])
+        for j, part in enumerate(parts):
+            found = searcher.search(origins[part])
+            displacement[part] = found.displacement
+            sad[part] = found.sad
+            searched[part] = found.valid
+            if stop is not None and j < len(parts) - 1:
+                done = np.sort(np.concatenate(parts[:j + 1]))
+                if stop(done, displacement[done], searched[done]):
+                    return None
     reason = np.full(k, "", dtype="<U12")
     reason[~inside] = "outside"
     reason[inside & flat] = "flat"

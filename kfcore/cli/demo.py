@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from kfcore.cli import UserError
+from kfcore.cli.localize import add_localizer_arguments, localizer_options
 
 
 def register(subparsers) -> None:
@@ -38,8 +39,7 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     p.add_argument("--size", default="320x240", help="frame size WxH")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--shortlist", type=int, default=16,
-                   help="keyframes fully compared per frame (0 = all)")
+    add_localizer_arguments(p)
     p.add_argument("--check-shortlist", dest="check_shortlist", type=int, default=0,
                    metavar="EVERY",
                    help="also compare the shortlist with the full comparison on every "
@@ -74,8 +74,7 @@ def run(args) -> int:
     from kfcore.cli.mosaic import write_mosaic_png
 
     preset = "tiny" if args.quick else args.preset
-    if args.shortlist < 0:
-        raise UserError(f"--shortlist must be >= 0, got {args.shortlist}")
+    options = localizer_options(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} exists and is not a folder")
@@ -146,7 +145,7 @@ def run(args) -> int:
         say(f"{name}: {len(res) / dt:.1f} frames/s")
         return MethodResult(name=name, run=res, evaluation=ev, n_keyframes=n_kf, note=note), res
 
-    loc = Localizer(kmap, shortlist=args.shortlist or None)
+    loc = Localizer(kmap, **options)
     method, res = run_method("method (content similarity)", loc, "traj.tum", len(kmap))
     res.to_frame().to_csv(out / "per-frame.csv", index=False, float_format="%.6f")
     results = [method]
@@ -157,7 +156,7 @@ def run(args) -> int:
         timings["build_every_k_s"] = time.perf_counter() - t
         k = kmap_k.params["baseline"]["k"]
         r_a, _ = run_method(f"(a) every {k} frames", Localizer(kmap_k,
-                            shortlist=args.shortlist or None), "traj_every_k.tum", len(kmap_k),
+                            **options), "traj_every_k.tum", len(kmap_k),
                             note=f"{len(kmap_k)} keyframes every {k} frames, "
                                  f"{kmap_k.n_segments} segment(s)")
         r_b, _ = run_method("(b) ORB inliers (RANSAC)", FeatureOnlyLocalizer(kmap),
@@ -170,13 +169,20 @@ def run(args) -> int:
         rec = shortlist_recall(loc, loc_frames(),
                                every=args.check_shortlist, workers=args.workers,
                                tqdm_bar=progress)
+        diff = rec.pose_difference_m
         shortlist_info = {"frames_checked": rec.n_frames, "kept": rec.n_kept,
                           "recall": rec.recall, "misses": rec.misses,
                           "worst_rank_of_best": int(rec.rank_of_best.max())
-                          if rec.rank_of_best.size else None}
-        say(f"shortlist of {loc.shortlist}: keeps the full comparison's keyframe on "
+                          if rec.rank_of_best.size else None,
+                          "same_choice": rec.n_same_choice,
+                          "pose_difference_max_m": float(np.nanmax(diff))
+                          if np.isfinite(diff).any() else None}
+        worst = shortlist_info["pose_difference_max_m"]
+        say(f"shortlist of {loc.shortlist}: holds the full comparison's keyframe on "
             f"{rec.n_kept}/{rec.n_frames} frames (worst rank "
-            f"{shortlist_info['worst_rank_of_best']})")
+            f"{shortlist_info['worst_rank_of_best']}); the localizer picks it on "
+            f"{rec.n_same_choice}/{rec.n_frames}, largest position difference "
+            + ("n/a" if worst is None else f"{worst:.4f} m"))
 
     summary = {
         "preset": preset, "study_frames": n_study, "keyframes": len(kmap),

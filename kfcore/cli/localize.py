@@ -9,6 +9,8 @@ differs from the camera stored in the map is refused.
 
 from __future__ import annotations
 
+import argparse
+
 
 import numpy as np
 
@@ -47,6 +49,26 @@ def timestamps_for(inputs, args, n_hint=None):
     return (lambda i: i / fps), f"frame index / {fps:g} fps"
 
 
+def add_localizer_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--shortlist`` and ``--max-searches`` (see :class:`kfcore.localize.Localizer`)."""
+    parser.add_argument("--shortlist", type=int, default=8,
+                        help="keyframes compared per frame, chosen by ORB descriptor votes "
+                             "(default 8; 0 = compare every keyframe in full)")
+    parser.add_argument("--max-searches", dest="max_searches", type=int, default=3,
+                        help="subblock searches per frame among the shortlist, in decreasing "
+                             "number of ceiling points (default 3; 0 = no limit: the exact "
+                             "best S of the shortlist)")
+
+
+def localizer_options(args) -> dict:
+    """The :class:`kfcore.localize.Localizer` keywords of :func:`add_localizer_arguments`."""
+    if args.shortlist < 0:
+        raise UserError(f"--shortlist must be >= 0, got {args.shortlist}")
+    if args.max_searches < 0:
+        raise UserError(f"--max-searches must be >= 0, got {args.max_searches}")
+    return {"shortlist": args.shortlist or None, "max_searches": args.max_searches or None}
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "localize", help="localize every frame of a video or folder on a map",
@@ -62,9 +84,7 @@ def register(subparsers) -> None:
     p.add_argument("--min-similarity", dest="min_similarity", type=float, default=None,
                    help="S below which a frame is not localized (default: "
                         "kfcore.localize.DEFAULT_MIN_SIMILARITY = 10)")
-    p.add_argument("--shortlist", type=int, default=16,
-                   help="keyframes fully compared per frame, chosen by ORB descriptor votes "
-                        "(0 = compare every keyframe)")
+    add_localizer_arguments(p)
     p.add_argument("--workers", type=int, default=1, help="processes")
     p.add_argument("--frames", metavar="frames.csv",
                    help="timestamps per frame index (default: a frames.csv beside the frames)")
@@ -93,11 +113,10 @@ def run(args) -> int:
         raise UserError(f"the frames of {inputs.frames} are {source.frame_size[0]}x"
                         f"{source.frame_size[1]} but the map {args.map} was built with a "
                         f"{kmap.camera.width}x{kmap.camera.height} camera")
-    if args.shortlist < 0:
-        raise UserError(f"--shortlist must be >= 0, got {args.shortlist}")
+    options = localizer_options(args)
     stamps, stamps_from = timestamps_for(inputs, args)
     loc = Localizer(kmap, min_similarity=DEFAULT_MIN_SIMILARITY if args.min_similarity is None
-                    else args.min_similarity, shortlist=args.shortlist or None)
+                    else args.min_similarity, **options)
     run_ = localize_frames(loc, source, timestamps=stamps, workers=args.workers,
                            tqdm_bar=not args.no_progress)
     run_.write_tum(args.out)
