@@ -261,19 +261,20 @@ def real_timings(repeat: int) -> dict:
         return {"real_note": f"real images not found at {REAL_PAIRS}"}
     try:
         import kfcore
-        import kfcore.subblocks as subblocks
         from kfcore.realdata import ceiling_pairs_camera
+        from kfcore.sad import BlockSearcher
     except (ImportError, AttributeError) as exc:
         return {"real_note": f"kfcore.match is not available yet ({exc})"}
     calls = []
-    original = subblocks.search_blocks
+    original = BlockSearcher.search
 
-    def spy(*args, **kwargs):
-        calls.append((args, kwargs))
-        return original(*args, **kwargs)
+    def spy(self, origins):            # the engine's search: its images, blocks and mask
+        calls.append(((self.image_a, self.image_b, np.asarray(origins), self.block),
+                      {"radius": self.radius, "valid_b": self._mask}))
+        return original(self, origins)
 
     searches = []
-    subblocks.search_blocks = spy
+    BlockSearcher.search = spy
     try:
         camera = ceiling_pairs_camera()
         for a_name, b_name in (("pg1", "pg2"), ("pg3", "pg4"), ("pg5", "pg6")):
@@ -284,7 +285,7 @@ def real_timings(repeat: int) -> dict:
             if calls:                         # no call: the pair was not aligned
                 searches.append((f"{a_name}/{b_name}", calls[-1]))
     finally:
-        subblocks.search_blocks = original
+        BlockSearcher.search = original
     out = []
     for name, ((a, b, org, block), kwargs) in searches:
         radius, mask = kwargs.get("radius", 8), kwargs.get("valid_b")

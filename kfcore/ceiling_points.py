@@ -135,7 +135,7 @@ def _greedy(weight: np.ndarray, start: np.ndarray, symmetric: bool = False) -> n
     key = weight[:, members].sum(axis=1)
     key[~members] = -np.inf
     while True:
-        worst = int(np.argmax(key))
+        worst = int(key.argmax())
         if key[worst] < 1.0:  # no violation left (the tie-breaker part is < 1)
             break
         members[worst] = False
@@ -197,11 +197,27 @@ def find_ceiling_points(points_a, points_b, camera: Camera, *, tolerance_px: flo
     seeds = np.argsort(-degree, kind="stable")[:n_seeds]
     weight = _weights(consistent, e)
     best, best_key, best_seed = None, None, -1
+    starts, ends = [], []
     for s in seeds:
         if best is not None and degree[s] < best.sum():
             continue  # its set cannot be larger than the best one
-        members = _greedy(weight, consistent[s], symmetric=True)   # da, db, e are symmetric
-        key = (int(members.sum()), -float(e[np.ix_(members, members)].sum()))
+        start = consistent[s]
+        # the search is deterministic: a start set already tried ends in the same set,
+        # and a set already scored has a key that cannot beat the best one (at least
+        # its own); both are skipped without changing the winner
+        if any(np.array_equal(start, other) for other in starts):
+            continue
+        starts.append(start)
+        members = _greedy(weight, start, symmetric=True)   # da, db, e are symmetric
+        n_members = int(members.sum())
+        if best_key is not None and n_members < best_key[0]:
+            continue  # a smaller set loses whatever its total disagreement
+        if any(np.array_equal(members, other) for other in ends):
+            continue
+        ends.append(members)
+        # e[members][:, members] is the array e[np.ix_(members, members)], element for
+        # element in the same order: the same sum
+        key = (n_members, -float(e[members][:, members].sum()))
         if best_key is None or key > best_key:
             best, best_key, best_seed = members, key, int(s)
     n_best = max(int(best.sum()), 1)

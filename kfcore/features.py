@@ -8,12 +8,14 @@ gray image, so :func:`kfcore.match` needs nothing else from the frame.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 
 import cv2
 import numpy as np
 
 from kfcore.images import to_gray_float, working_image
 from kfcore.params import MatchParams
+from kfcore.sad import ImageTables
 
 __all__ = ["Features", "FeatureMatches", "compute_features", "match_features"]
 
@@ -44,6 +46,11 @@ class Features:
     image_u8 : ndarray, (H, W) uint8
         ``image`` rounded to uint8 (what the detector saw, and what the
         subblock stage compares).
+
+    ``search_tables`` (the :class:`kfcore.sad.ImageTables` of ``image_u8``)
+    and ``hamming_rows`` (the descriptors as the Hamming search reads them)
+    are computed on first use and kept, so that every match against this
+    frame shares them; they are not pickled.
     """
 
     keypoints: np.ndarray
@@ -67,6 +74,47 @@ class Features:
     @property
     def feature_type(self) -> str:
         return self.feature_key[0]
+
+    @functools.cached_property
+    def search_tables(self) -> ImageTables:
+        """Tile sums of ``image_u8`` for the subblock search against this frame (kept)."""
+        return ImageTables(self.image_u8)
+
+    @functools.cached_property
+    def hamming_rows(self) -> np.ndarray:
+        """``descriptors`` (binary) widened with zero bytes for OpenCV's Hamming kernel (kept).
+
+        ``cv::hal::normHamming`` counts the bits of whole vector registers and
+        the bytes left over one at a time through a table; with AVX-512 a
+        32-byte ORB descriptor is all left-over. Zero bytes appended to every
+        descriptor of both frames add no differing bit: the distances, hence
+        the neighbours and their ties, are the same at any width.
+        """
+        width = _hamming_row_bytes()
+        d = self.descriptors
+        if d.dtype != np.uint8 or d.ndim != 2 or d.shape[1] >= width:
+            return d
+        rows = np.zeros((d.shape[0], width), np.uint8)
+        rows[:, :d.shape[1]] = d
+        return rows
+
+    def __getstate__(self):
+        # the cached tables and rows are derived data: leave them out of pickles
+        state = dict(self.__dict__)
+        state.pop("search_tables", None)
+        state.pop("hamming_rows", None)
+        return state
+
+
+@functools.lru_cache(maxsize=1)
+def _hamming_row_bytes() -> int:
+    """Descriptor width (bytes) at which OpenCV's Hamming distance runs vectorised.
+
+    64 (one AVX-512 register) when OpenCV dispatches its AVX-512 code on this
+    CPU (``*AVX512-SKX`` in :func:`cv2.getCPUFeaturesLine`), else 0 (no
+    widening: 32-byte rows fill AVX2 registers as they are).
+    """
+    return 64 if "*AVX512-SKX" in cv2.getCPUFeaturesLine().split() else 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,19 +237,52 @@ def match_features(features_a: Features, features_b: Features,
             return _empty_matches()
         # the two nearest neighbours as arrays: cv2.batchDistance is the search that
         # BFMatcher.knnMatch runs (same neighbours, same ties) without the DMatch objects
+        if norm == cv2.NORM_HAMMING:
+            da, db = features_a.hamming_rows, features_b.hamming_rows
         dist2, nidx = cv2.batchDistance(da, db, cv2.CV_32S if norm == cv2.NORM_HAMMING
                                         else cv2.CV_32F, normType=norm, K=2)
-        good = nidx[:, 1] >= 0
-        arr = np.column_stack([np.flatnonzero(good), nidx[good, 0], dist2[good, 0],
-                               dist2[good, 1]]).astype(np.float64)
-        keep = arr[:, 2] < params.ratio * arr[:, 3]
-        arr = arr[keep]
-        # one A keypoint per B keypoint: keep the closest
-        order = np.lexsort((arr[:, 2], arr[:, 1]))
-        arr = arr[order]
-        first = np.ones(len(arr), dtype=bool)
-        first[1:] = arr[1:, 1] != arr[:-1, 1]
-        arr = arr[first]
-        arr = arr[np.argsort(arr[:, 0], kind="stable")]
-        pairs, dist = arr[:, :2].astype(np.int64), arr[:, 2]
+        if dist2.dtype == np.int32:
+            pairs, dist = _ratio_test_int(dist2, nidx, params.ratio, len(db))
+        else:
+            pairs, dist = _ratio_test(dist2, nidx, params.ratio)
     return FeatureMatches(pairs=pairs, distances=dist)
+
+
+def _ratio_test(dist2, nidx, ratio):
+    """Matches passing the ratio test, one A keypoint per B keypoint (the closest; ties:
+    the first A keypoint), in the order of A."""
+    good = nidx[:, 1] >= 0
+    arr = np.column_stack([np.flatnonzero(good), nidx[good, 0], dist2[good, 0],
+                           dist2[good, 1]]).astype(np.float64)
+    keep = arr[:, 2] < ratio * arr[:, 3]
+    arr = arr[keep]
+    # one A keypoint per B keypoint: keep the closest
+    order = np.lexsort((arr[:, 2], arr[:, 1]))
+    arr = arr[order]
+    first = np.ones(len(arr), dtype=bool)
+    first[1:] = arr[1:, 1] != arr[:-1, 1]
+    arr = arr[first]
+    arr = arr[np.argsort(arr[:, 0], kind="stable")]
+    return arr[:, :2].astype(np.int64), arr[:, 2]
+
+
+def _ratio_test_int(dist2, nidx, ratio, n_b):
+    """:func:`_ratio_test` for integer (Hamming) distances, without sorting.
+
+    The closest A keypoint of each B keypoint (ties: the first) is the one with
+    the smallest ``(distance, index in A)``, i.e. the smallest int64 key
+    ``distance * 2**32 + index``; the matches keep the order of A.
+    """
+    ia = np.flatnonzero(nidx[:, 1] >= 0)
+    d0, d1 = dist2[ia, 0], dist2[ia, 1]
+    # the test in float64, as on the float64 table of the former version
+    keep = d0.astype(np.float64) < ratio * d1.astype(np.float64)
+    ia, ib, d0 = ia[keep], nidx[ia[keep], 0], d0[keep]
+    if len(ia) and (int(ia.max()) >= 2**32 or int(d0.min()) < 0):
+        return _ratio_test(dist2, nidx, ratio)           # not representable in the keys
+    key = (d0.astype(np.int64) << 32) | ia
+    best = np.full(n_b, np.iinfo(np.int64).max)
+    np.minimum.at(best, ib, key)
+    win = key == best[ib]
+    pairs = np.column_stack([ia[win], ib[win]]).astype(np.int64)
+    return pairs, d0[win].astype(np.float64)

@@ -23,7 +23,7 @@ from kfcore.camera import Camera
 from kfcore.ceiling_points import CeilingPoints, find_ceiling_points
 from kfcore.features import FeatureMatches, Features, compute_features, match_features
 from kfcore.images import working_size
-from kfcore.mismatch import classify_blocks, mismatch_threshold
+from kfcore.mismatch import block_thresholds, classify_blocks
 from kfcore.overlap import Overlap, blocks_possibly_inside, extract_overlap
 from kfcore.params import MatchParams
 from kfcore.rigid_fit import RigidFit, fit_rigid_robust
@@ -410,7 +410,8 @@ def complete_match(prepared: PreparedMatch, *,
     rebuilt = rebuild_subblocks(
         overlap, fb.image_u8, block_shape=params.block_shape, search_radius=params.search_radius,
         sad_method=params.sad_method, texture_threshold=params.texture_threshold,
-        searchable=prepared.searchable, stop=stop, stop_after=stop_after)
+        searchable=prepared.searchable, stop=stop, stop_after=stop_after,
+        tables_b=fb.search_tables)
     if rebuilt is None:
         return None
     blocks, rebuilt, rebuilt_mask = rebuilt
@@ -444,10 +445,8 @@ def _stop_below(prepared: PreparedMatch, must_reach: float):
     result = prepared.result
     params, wcam = result.params, result.working_camera
     origins, _ = block_grid(result.overlap.warped_a.shape, params.block_shape)
-    m, n = params.block_shape
-    centres = np.column_stack([origins[:, 1] + (n - 1) / 2.0, origins[:, 0] + (m - 1) / 2.0])
-    thr = mismatch_threshold(centres - wcam.principal_point, dh_deg=params.mismatch_dh_deg,
-                             dx_px=params.mismatch_dx_px, dy_px=params.mismatch_dy_px)
+    thr = block_thresholds(origins, params.block_shape, wcam, dh_deg=params.mismatch_dh_deg,
+                           dx_px=params.mismatch_dx_px, dy_px=params.mismatch_dy_px)
     n_todo = prepared.searchable.n_todo
     first = max(int(math.floor(n_todo - must_reach / (1.0 + 1e-9))) + 1, 1)
     rest = n_todo - first

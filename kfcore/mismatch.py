@@ -20,6 +20,7 @@ flat, no candidate) stay excluded. ``N_k`` is the number of matched blocks.
 from __future__ import annotations
 
 from dataclasses import replace
+import functools
 import math
 
 import numpy as np
@@ -27,7 +28,7 @@ import numpy as np
 from kfcore.camera import Camera
 from kfcore.subblocks import Subblocks
 
-__all__ = ["mismatch_threshold", "classify_blocks"]
+__all__ = ["mismatch_threshold", "classify_blocks", "block_thresholds"]
 
 
 def mismatch_threshold(offsets, *, dh_deg: float, dx_px: float, dy_px: float) -> np.ndarray:
@@ -74,10 +75,37 @@ def classify_blocks(blocks: Subblocks, camera: Camera, *, dh_deg: float = 1.0,
     Subblocks
         A copy with ``status`` and ``threshold`` filled in.
     """
-    offsets = blocks.centres - camera.principal_point
-    thr = mismatch_threshold(offsets, dh_deg=dh_deg, dx_px=dx_px, dy_px=dy_px)
+    thr = block_thresholds(blocks.origins, blocks.block_shape, camera, dh_deg=dh_deg,
+                           dx_px=dx_px, dy_px=dy_px).copy()
     exceeds = (np.abs(blocks.displacement) > thr).any(axis=1)
     status = np.full(len(blocks), "excluded", dtype="<U10")
     status[blocks.searched & exceeds] = "mismatched"
     status[blocks.searched & ~exceeds] = "matched"
     return replace(blocks, status=status, threshold=thr)
+
+
+def block_thresholds(origins, block_shape, camera: Camera, *, dh_deg: float, dx_px: float,
+                     dy_px: float) -> np.ndarray:
+    """Eq. (22) threshold of blocks at ``origins`` (top-left ``(row, col)``), read-only.
+
+    The :func:`mismatch_threshold` at the block centres
+    (:attr:`kfcore.subblocks.Subblocks.centres`) from the camera's principal
+    point. It depends only on the grid, the camera and the thresholds, so it
+    is computed once and kept (every match of a map uses the same grid).
+    """
+    org = np.ascontiguousarray(origins, dtype=np.int64)
+    return _block_thresholds(org.tobytes(), org.shape, (int(block_shape[0]), int(block_shape[1])),
+                             float(camera.cx), float(camera.cy), float(dh_deg), float(dx_px),
+                             float(dy_px))
+
+
+@functools.lru_cache(maxsize=32)
+def _block_thresholds(origins_bytes, shape, block_shape, cx, cy, dh_deg, dx_px, dy_px):
+    origins = np.frombuffer(origins_bytes, dtype=np.int64).reshape(shape)
+    m, n = block_shape
+    # the expressions of Subblocks.centres and Camera.principal_point
+    centres = np.column_stack([origins[:, 1] + (n - 1) / 2.0, origins[:, 0] + (m - 1) / 2.0])
+    thr = mismatch_threshold(centres - np.array([cx, cy]), dh_deg=dh_deg, dx_px=dx_px,
+                             dy_px=dy_px)
+    thr.flags.writeable = False
+    return thr

@@ -135,8 +135,13 @@ def extract_overlap(image_a: np.ndarray, image_b: np.ndarray, matrix_px, *,
     warped = cv2.warpAffine(src, m, (w, h),
                             flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     mask = coverage_mask(m, (h, w), image_a.shape, border=border)
-    warped[~mask] = 0
-    return Overlap(warped_a=warped, mask=mask, matrix_px=m, fraction=float(mask.mean()),
+    if warped.dtype == np.uint8:
+        np.multiply(warped, mask, out=warped)      # x * 1 = x, x * 0 = 0: exact in uint8
+    else:
+        warped[~mask] = 0
+    # the mean of a bool mask is its count over its size (an exact integer sum)
+    fraction = np.count_nonzero(mask) / mask.size
+    return Overlap(warped_a=warped, mask=mask, matrix_px=m, fraction=float(fraction),
                    shape_a=(int(image_a.shape[0]), int(image_a.shape[1])), border=float(border))
 
 

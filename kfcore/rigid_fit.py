@@ -156,7 +156,7 @@ def fit_rigid_robust(points_a, points_b, camera: Camera, *, tolerance_px: float 
         fit = _result(pa, pb, camera, alpha, tau, inliers)
         new = fit.residuals_px <= tolerance_px
         if new.sum() < max(2, min_points) or np.array_equal(new, inliers):
-            break
+            return fit    # the fit of the current alpha, tau and inliers: nothing changes
         inliers = new
         alpha, tau = _kabsch(qa[inliers], qb[inliers])
     return _result(pa, pb, camera, alpha, tau, inliers)

@@ -59,7 +59,6 @@ by whole-block sums, then tile sums, then exact SADs.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 import numbers
 
@@ -67,7 +66,8 @@ import cv2
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-__all__ = ["BlockSearch", "BlockSearcher", "search_blocks", "candidate_positions_ok", "METHODS"]
+__all__ = ["BlockSearch", "BlockSearcher", "ImageTables", "search_blocks", "candidate_positions_ok",
+           "METHODS"]
 
 METHODS = ("full", "fast")
 
@@ -123,6 +123,21 @@ class BlockSearch:
     def matched_origins(self) -> np.ndarray:
         """``origins + displacement``: top-left corners of the best positions in B."""
         return self.origins + self.displacement
+
+
+def window_view(image: np.ndarray, shape, *, writeable: bool = False) -> np.ndarray:
+    """``sliding_window_view(image, shape)`` of a 2-D array, without its generic set-up.
+
+    ``out[y, x]`` is the ``shape`` window of ``image`` whose top-left pixel is
+    ``(y, x)``: a view of shape ``(H - M + 1, W - N + 1, M, N)``. numpy's
+    function handles any number of axes and costs several microseconds a
+    call; the subblock stage makes a few of these views per match.
+    """
+    m, n = shape
+    s0, s1 = image.strides
+    return np.lib.stride_tricks.as_strided(
+        image, (image.shape[0] - m + 1, image.shape[1] - n + 1, m, n), (s0, s1, s0, s1),
+        writeable=writeable)
 
 
 # --------------------------------------------------------------------------- validation
@@ -228,11 +243,12 @@ def candidate_positions_ok(shape, block_shape, valid_b=None) -> np.ndarray:
     m, n = block_shape
     if valid_b is None:
         return np.ones((h - m + 1, w - n + 1), dtype=bool)
-    # count of valid pixels in the block at every position: an un-normalised box filter
-    depth = cv2.CV_16U if m * n <= 65535 else cv2.CV_32S
-    count = cv2.boxFilter(np.ascontiguousarray(valid_b).view(np.uint8), depth, (n, m),
-                          anchor=(0, 0), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    return count[:h - m + 1, :w - n + 1] == m * n
+    # a block fits where the minimum of the mask over the block is 1: an erosion by the
+    # M x N rectangle anchored at its top-left pixel (the positions kept below never
+    # read past the image, so the border value does not matter)
+    eroded = cv2.erode(np.ascontiguousarray(valid_b).view(np.uint8), np.ones((m, n), np.uint8),
+                       anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return eroded[:h - m + 1, :w - n + 1].astype(bool)
 
 
 def _working_pair(image_a: np.ndarray, image_b: np.ndarray):
@@ -312,15 +328,23 @@ class BlockSearcher:
     ----------
     image_a, image_b, block_shape, radius, method, valid_b
         As for :func:`search_blocks`.
+    tables_b : ImageTables, optional
+        :class:`ImageTables` of ``image_b`` (the same array object), when
+        already computed; used by the fast method on uint8 pairs.
+    positions_ok : ndarray of bool, optional
+        ``candidate_positions_ok(image_b.shape, block_shape, valid_b)``, when
+        already computed (it is not recomputed, nor checked beyond its shape).
 
     Raises
     ------
     ValueError
-        As :func:`search_blocks` (origins are checked by :meth:`search`).
+        As :func:`search_blocks` (origins are checked by :meth:`search`), or
+        ``tables_b`` of another image.
     """
 
     def __init__(self, image_a, image_b, block_shape, *, radius: int | None = 8,
-                 method: str = "fast", valid_b=None):
+                 method: str = "fast", valid_b=None, tables_b: ImageTables | None = None,
+                 positions_ok: np.ndarray | None = None):
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         image_a = _check_image(image_a, "image_a")
@@ -333,7 +357,19 @@ class BlockSearcher:
         self.radius = _check_radius(radius)
         self.method = method
         self._mask = _check_valid_b(valid_b, image_b.shape)
-        self._ok = None
+        if tables_b is not None and (not isinstance(tables_b, ImageTables)
+                                     or tables_b.image is not image_b):
+            raise ValueError("tables_b must be the ImageTables of image_b (the same array)")
+        self._tables_b = tables_b
+        if positions_ok is not None:
+            h, w = image_b.shape
+            m, n = self.block
+            if positions_ok.dtype != np.bool_ or positions_ok.shape != (h - m + 1, w - n + 1):
+                raise ValueError(f"positions_ok must be a bool array of shape "
+                                 f"{(h - m + 1, w - n + 1)}, got {positions_ok.dtype} "
+                                 f"{positions_ok.shape}")
+        self._ok = positions_ok
+        self._cand = None
         self._arith = None
 
     def search(self, origins) -> BlockSearch:
@@ -356,12 +392,13 @@ class BlockSearcher:
             n_exact = nc.copy()
         else:
             if self._arith is None:
-                self._arith = _Arithmetic(self.image_a, self.image_b, block)
+                self._arith = _Arithmetic(self.image_a, self.image_b, block, self._tables_b)
+                self._cand = _CandidateMask(ok)
             arith = self._arith.for_origins(org)
             if radius is None:
-                disp, sad, nc, n_exact = _fast_exhaustive(arith, org, ok)
+                disp, sad, nc, n_exact = _fast_exhaustive(arith, org, self._cand)
             else:
-                disp, sad, nc, n_exact = _fast_radius(arith, org, radius, ok)
+                disp, sad, nc, n_exact = _fast_radius(arith, org, radius, self._cand)
         valid = np.isfinite(sad)
         disp[~valid] = 0
         return BlockSearch(disp, sad, valid, nc, method, radius, org, block, n_exact)
@@ -468,28 +505,133 @@ def _full_exhaustive(image_a, image_b, org, block, ok):
 
 # --------------------------------------------------------------------------- fast search
 
+class ImageTables:
+    """The tables of one image that the fast search reads on B's side.
+
+    The tile-sum maps of B (zero-padded for the radius search) depend only on
+    the image, so they are computed once here and reused by every search
+    against it: :class:`kfcore.features.Features` keeps one for its working
+    image (``search_tables``), and localization searches each frame against
+    many keyframes. Only what a search asked for is kept (for the default
+    radius search: one padded map of 4 x 4 tile sums, int16).
+
+    Parameters
+    ----------
+    image : ndarray, (H, W) uint8
+        The image (kept by reference: it must not change afterwards).
+
+    Raises
+    ------
+    ValueError
+        When ``image`` is not a 2-D uint8 array (the tables serve the exact
+        integer arithmetic of uint8 pairs only).
+    """
+
+    def __init__(self, image):
+        image = _check_image(image, "image")
+        if image.dtype != np.uint8:
+            raise ValueError(f"ImageTables need a uint8 image, got dtype {image.dtype}")
+        self.image = image
+        self._integral = None
+        self._plain = {}
+        self._padded = {}
+
+    @property
+    def integral(self) -> np.ndarray:
+        """Integral image (int32 while its sums fit, else int64), computed on first use."""
+        if self._integral is None:
+            self._integral = _integral_int(self.image)
+        return self._integral
+
+    def _box_sums(self, h, w):
+        if 255 * h * w <= 32767:          # int16 sums: a box filter, no integral image
+            return _box_sums(None, h, w, self.image)
+        return _box_sums(self.integral, h, w)
+
+    def tile_map(self, h: int, w: int) -> np.ndarray:
+        """``out[y, x] = sum image[y:y+h, x:x+w]`` at every position (computed once)."""
+        key = (h, w)
+        if key not in self._plain:
+            rows, cols = self.image.shape[0] - h + 1, self.image.shape[1] - w + 1
+            for (ph, pw, pad), padded in self._padded.items():
+                if (ph, pw) == key:       # the interior of a padded copy: no second copy
+                    (top, _), (left, _) = pad
+                    self._plain[key] = padded[top:top + rows, left:left + cols]
+                    break
+            else:
+                self._plain[key] = self._box_sums(h, w)
+        return self._plain[key]
+
+    def padded_tile_map(self, h: int, w: int, pad) -> np.ndarray:
+        """:meth:`tile_map` padded with zeros: ``pad = ((top, bottom), (left, right))``."""
+        key = (h, w, pad)
+        if key not in self._padded:
+            plain = self._plain.get((h, w))
+            self._padded[key] = _padded(self._box_sums(h, w) if plain is None else plain, pad)
+        return self._padded[key]
+
+
+def _integral_int(img: np.ndarray) -> np.ndarray:
+    """Integral image of a uint8 image: int32 (cv2) while its sums fit, else int64."""
+    if 255 * img.size >= 2**31:
+        out = np.zeros((img.shape[0] + 1, img.shape[1] + 1), np.int64)
+        np.cumsum(np.cumsum(img, axis=0, dtype=np.int64), axis=1, out=out[1:, 1:])
+        return out
+    return cv2.integral(img, sdepth=cv2.CV_32S)
+
+
+def _box_sums(integral: np.ndarray | None, h: int, w: int, image_u8=None) -> np.ndarray:
+    """``out[y, x] = sum img[y:y+h, x:x+w]`` at every position, in a compact dtype.
+
+    uint8 images whose ``h x w`` sums fit int16 give int16; with ``image_u8``
+    given they come from an un-normalised box filter (integer sums, exact, the
+    same values as the integral image gives, in one pass; ``integral`` may
+    then be None).
+    """
+    if (image_u8 is not None or integral.dtype != np.float64) and 255 * h * w <= 32767:
+        if image_u8 is not None:
+            rows, cols = image_u8.shape[0] - h + 1, image_u8.shape[1] - w + 1
+            out = cv2.boxFilter(image_u8, cv2.CV_16S, (w, h), anchor=(0, 0), normalize=False,
+                                borderType=cv2.BORDER_CONSTANT)
+            return out[:rows, :cols]
+        out = (integral[h:, w:] - integral[:-h, w:]) - (integral[h:, :-w] - integral[:-h, :-w])
+        return out.astype(np.int16)
+    return (integral[h:, w:] - integral[:-h, w:]) - (integral[h:, :-w] - integral[:-h, :-w])
+
+
+def _padded(image: np.ndarray, pad) -> np.ndarray:
+    """``np.pad(image, pad)`` (zeros), without numpy.pad's set-up cost."""
+    (top, bottom), (left, right) = pad
+    h, w = image.shape
+    out = np.zeros((top + h + bottom, left + w + right), image.dtype)
+    out[top:top + h, left:left + w] = image
+    return out
+
+
 class _Arithmetic:
     """Working copies, integral images and dtypes of one fast search.
 
-    uint8 pairs: int16 differences; SADs summed in uint16 when ``255 * M * N``
-    fits (exact: every term is a non-negative int16), else int32/int64.
+    uint8 pairs: exact integer arithmetic (pixel differences ``|a - b|`` of
+    uint8 are exact in uint8, sums of at most ``255 * M * N < 2**31`` exact in
+    int32); SADs and bounds kept in uint16 when ``255 * M * N`` fits, else
+    int32/int64. B's tables come from ``tables_b`` when given.
     Anything else: float64 throughout.
     """
 
-    def __init__(self, image_a, image_b, block):
+    def __init__(self, image_a, image_b, block, tables_b: ImageTables | None = None):
         self.block = block
         m, n = block
         self.integer = image_a.dtype == np.uint8 and image_b.dtype == np.uint8
         if self.integer:
-            self.a, self.b = image_a.astype(np.int16), image_b.astype(np.int16)
-            big_image = 255 * image_a.size >= 2**31
-            self.ia = self._integral_int(image_a, big_image)
-            self.ib = self._integral_int(image_b, big_image)
+            self.tables_b = ImageTables(image_b) if tables_b is None else tables_b
+            self.a, self.b = image_a, image_b
+            self.ia = _integral_int(image_a)
             peak = 255 * m * n
             self.sad_dtype = (np.uint16 if peak <= 65535 else
                               np.int32 if peak < 2**31 else np.int64)
             self.tol = 0
         else:
+            self.tables_b = None
             self.a, self.b = image_a.astype(np.float64), image_b.astype(np.float64)
             self.ia = cv2.integral(self.a, sdepth=cv2.CV_64F)
             self.ib = cv2.integral(self.b, sdepth=cv2.CV_64F)
@@ -502,60 +644,67 @@ class _Arithmetic:
             self.tol = (8 * m * n * (sum(image_a.shape) + m * n + 4)
                         * np.finfo(float).eps * scale)
         self._maps_b = {}
-        self.blocks_b = sliding_window_view(self.b, block)
+        self.blocks_b = window_view(self.b, block)
         #: the blocks of A being searched, (K, M, N) (see :meth:`for_origins`)
         self.blocks_a = None
 
     def for_origins(self, org):
         """This arithmetic (integral images and tile maps shared) for the blocks at ``org``."""
-        out = copy.copy(self)
-        out.blocks_a = sliding_window_view(self.a, self.block)[org[:, 0], org[:, 1]]
+        out = object.__new__(_Arithmetic)     # a shallow copy (copy.copy is slower)
+        out.__dict__.update(self.__dict__)
+        out.blocks_a = window_view(self.a, self.block)[org[:, 0], org[:, 1]]
         return out
 
-    @staticmethod
-    def _integral_int(img, big_image):
-        if big_image:
-            out = np.zeros((img.shape[0] + 1, img.shape[1] + 1), np.int64)
-            np.cumsum(np.cumsum(img, axis=0, dtype=np.int64), axis=1, out=out[1:, 1:])
-            return out
-        return cv2.integral(img, sdepth=cv2.CV_32S)
-
     def tile_map_b(self, h, w):
-        """:meth:`box_sums` of B for tiles of ``h x w`` (computed once per search)."""
+        """Tile sums of B for tiles of ``h x w`` at every position (computed once)."""
+        if self.tables_b is not None:
+            return self.tables_b.tile_map(h, w)
         key = (h, w)
         if key not in self._maps_b:
-            self._maps_b[key] = self.box_sums(self.ib, h, w)
+            self._maps_b[key] = _box_sums(self.ib, h, w)
         return self._maps_b[key]
 
     def padded_tile_map_b(self, h, w, pad):
         """:meth:`tile_map_b` padded with zeros: ``pad = ((top, bottom), (left, right))``."""
+        if self.tables_b is not None:
+            return self.tables_b.padded_tile_map(h, w, pad)
         key = (h, w, pad)
         if key not in self._maps_b:
-            self._maps_b[key] = np.pad(self.tile_map_b(h, w), pad)
+            self._maps_b[key] = _padded(self.tile_map_b(h, w), pad)
         return self._maps_b[key]
-
-    def box_sums(self, integral, h, w):
-        """``out[y, x] = sum img[y:y+h, x:x+w]`` at every position, in a compact dtype."""
-        out = (integral[h:, w:] - integral[:-h, w:]) - (integral[h:, :-w] - integral[:-h, :-w])
-        if self.integer and 255 * h * w <= 32767:
-            return out.astype(np.int16)
-        return out
 
     def exact(self, kk, rows, cols):
         """Exact SAD of block ``kk`` of A against B at (rows, cols); same sums as "full"."""
         m, n = self.block
         out = np.empty(len(kk), self.sad_dtype)
         step = max(1, _CACHE_ELEMENTS // (m * n))
+        small = self.integer and self.sad_dtype is not np.int64
         for s in range(0, len(kk), step):
             sl = slice(s, s + step)
             k = kk[sl]
-            diff = self.blocks_b[rows[sl], cols[sl]] - self.blocks_a[k]
+            if small:
+                # uint8 pixels: cv2.absdiff gives |a - b| exactly, and cv2.reduce adds each
+                # block's M * N differences in int32 (at most 255 * M * N < 2**31: exact)
+                pix_b = self.blocks_b[rows[sl], cols[sl]].reshape(len(k), m * n)
+                pix_a = self.blocks_a.take(k, axis=0).reshape(len(k), m * n)
+                diff = cv2.absdiff(pix_b, pix_a)
+                out[sl] = cv2.reduce(diff, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
+                continue
+            if self.integer:     # blocks too large for int32 sums: int64 throughout
+                diff = (self.blocks_b[rows[sl], cols[sl]].astype(np.int64)
+                        - self.blocks_a[k].astype(np.int64))
+            else:
+                diff = self.blocks_b[rows[sl], cols[sl]] - self.blocks_a[k]
             np.abs(diff, out=diff)
-            flat = diff.reshape(len(k), m * n)
-            if self.sad_dtype is np.uint16:
-                flat = flat.view(np.uint16)
-            flat.sum(axis=1, dtype=self.sad_dtype, out=out[sl])
+            diff.reshape(len(k), m * n).sum(axis=1, dtype=self.sad_dtype, out=out[sl])
         return out
+
+
+def _transposed(a: np.ndarray) -> np.ndarray:
+    """``a.T`` of a 2-D array as a new C-ordered array (cv2's blocked transpose when it can)."""
+    if a.dtype in (np.int16, np.uint16, np.int32, np.float64):
+        return cv2.transpose(np.ascontiguousarray(a))
+    return np.ascontiguousarray(a.T)
 
 
 def _axis_tiles(length: int, parts: int) -> list[tuple[int, int, int]]:
@@ -580,18 +729,20 @@ class _TileBounds:
     def __init__(self, arith: _Arithmetic, org, parts):
         m, n = arith.block
         self.arith = arith
-        self.groups = []            # (oi, hi, ni, oj, wj, nj, map_b, sums_a (ni, nj, K))
+        # (oi, hi, ni, oj, wj, nj, int16 tile sums?, sums_a (ni, nj, K)); B's tile maps are
+        # fetched where they are read (the radius search reads only the padded ones)
+        self.groups = []
         self.sums_a_by_block = []   # the same sums of A, block-major (K, ni, nj)
         for oi, hi, ni in _axis_tiles(m, parts):
             for oj, wj, nj in _axis_tiles(n, parts):
-                map_b = arith.tile_map_b(hi, wj)
+                small = arith.integer and 255 * hi * wj <= 32767    # tile maps in int16
                 sums_a = self._sums_at(arith.ia, org[:, 0] + oi, org[:, 1] + oj, hi, ni, wj, nj)
-                if map_b.dtype == np.int16:
+                if small:
                     sums_a = sums_a.astype(np.int16)
-                self.groups.append((oi, hi, ni, oj, wj, nj, map_b,
+                self.groups.append((oi, hi, ni, oj, wj, nj, small,
                                     np.ascontiguousarray(sums_a.transpose(1, 2, 0))))
                 self.sums_a_by_block.append(np.ascontiguousarray(sums_a))   # (K, ni, nj)
-        self.narrow = arith.integer and all(g[6].dtype == np.int16 for g in self.groups)
+        self.narrow = arith.integer and all(g[6] for g in self.groups)
         if self.narrow and arith.sad_dtype is np.uint16:
             self.diff_dtype, self.lb_dtype = np.int16, np.uint16
         elif arith.integer:
@@ -622,20 +773,29 @@ class _TileBounds:
         m, n = self.arith.block
         side = 2 * radius + 1
         k = org.shape[0]
-        lb = np.zeros((side, side, k), self.lb_dtype)
+        lb = np.empty((side, side, k), self.lb_dtype)
         tmp = np.empty((side, side, k), self.diff_dtype)
         add = tmp.view(np.uint16) if self.lb_dtype is np.uint16 else tmp
-        for oi, hi, ni, oj, wj, nj, map_b, sums_a in self.groups:
+        first = lb.view(self.diff_dtype)     # the first tile's term is written, not added
+        for oi, hi, ni, oj, wj, nj, _, sums_a in self.groups:
             span_r, span_c = (ni - 1) * hi + side, (nj - 1) * wj + side
             pad = self.arith.padded_tile_map_b(hi, wj, ((radius, radius + m), (radius, radius + n)))
-            win = sliding_window_view(pad, (span_r, span_c))[org[:, 0] + oi, org[:, 1] + oj]
-            win = np.ascontiguousarray(win.transpose(1, 2, 0))
+            win = window_view(pad, (span_r, span_c))[org[:, 0] + oi, org[:, 1] + oj]
+            win = _transposed(win.reshape(k, span_r * span_c)).reshape(span_r, span_c, k)
+            # each block's tile sums repeated along a row of displacements: a row of the
+            # subtraction is then side * K contiguous values of both operands, not K
+            rows_a = np.ascontiguousarray(np.broadcast_to(sums_a[:, :, None, :],
+                                                          (ni, nj, side, k)))
             for i in range(ni):
                 for j in range(nj):
                     view = win[i * hi:i * hi + side, j * wj:j * wj + side]
-                    np.subtract(view, sums_a[i, j], out=tmp, casting="unsafe")
-                    np.abs(tmp, out=tmp)
-                    np.add(lb, add, out=lb)
+                    np.subtract(view, rows_a[i, j], out=tmp, casting="unsafe")
+                    if first is not None:
+                        np.abs(tmp, out=first)
+                        first = None
+                    else:
+                        np.abs(tmp, out=tmp)
+                        np.add(lb, add, out=lb)
         return lb
 
     def dense(self, ks, shape):
@@ -644,7 +804,8 @@ class _TileBounds:
         lb = np.zeros((len(ks), p, q), self.lb_dtype)
         tmp = np.empty((len(ks), p, q), self.diff_dtype)
         add = tmp.view(np.uint16) if self.lb_dtype is np.uint16 else tmp
-        for oi, hi, ni, oj, wj, nj, map_b, sums_a in self.groups:
+        for oi, hi, ni, oj, wj, nj, _, sums_a in self.groups:
+            map_b = self.arith.tile_map_b(hi, wj)
             for i in range(ni):
                 for j in range(nj):
                     y, x = oi + i * hi, oj + j * wj
@@ -658,8 +819,8 @@ class _TileBounds:
         """Bounds of single candidates: block ``kk`` with its block at (rows, cols) of B."""
         lb = np.zeros(len(kk), self.lb_dtype)
         step = max(1, _CACHE_ELEMENTS // max(ni * nj for _, _, ni, _, _, nj, _, _ in self.groups))
-        for (oi, hi, ni, oj, wj, nj, map_b, _), sums_a in zip(self.groups, self.sums_a_by_block):
-            tiles_b = self._tiles_at(map_b, hi, ni, wj, nj)
+        for (oi, hi, ni, oj, wj, nj, _, _), sums_a in zip(self.groups, self.sums_a_by_block):
+            tiles_b = self._tiles_at(self.arith.tile_map_b(hi, wj), hi, ni, wj, nj)
             for s in range(0, len(kk), step):
                 sl = slice(s, s + step)
                 vb = tiles_b[rows[sl] + oi, cols[sl] + oj].astype(self.diff_dtype, copy=False)
@@ -674,6 +835,16 @@ class _TileBounds:
 
 def _pick_best(n_blocks, kk, cc, val):
     """Per block, the lowest value; among equal values the lowest candidate index."""
+    if val.dtype in (np.uint16, np.int32) and (not len(cc) or int(cc.max()) < 2**31):
+        # integer SADs (< 2**31) and candidate indices (< 2**31): (value, index) pairs
+        # order exactly as the int64 keys value * 2**32 + index, so one minimum does both
+        key = (val.astype(np.int64) << 32) | cc.astype(np.int64)
+        best = np.full(n_blocks, np.iinfo(np.int64).max)
+        np.minimum.at(best, kk, key)
+        found = best != np.iinfo(np.int64).max
+        best_v = np.where(found, (best >> 32).astype(np.float64), np.inf)
+        best_c = np.where(found, best & 0xFFFFFFFF, 0)
+        return best_c, best_v
     best_v = np.full(n_blocks, np.inf)
     np.minimum.at(best_v, kk, val.astype(np.float64))      # exact: SADs are < 2**53
     tie = val == best_v[kk]
@@ -701,19 +872,59 @@ def _eliminate(arith, blocks, kk, rows, cols, upper, levels):
 _FINE_BOUND_MIN = 6
 
 
-def _allowed_window(ok, org, radius):
-    """``allowed[(dr + R) * (2R + 1) + dc + R, k]``: candidate (dr, dc) of block k is legal."""
-    side = 2 * radius + 1
-    k_total = org.shape[0]
-    p, q = ok.shape
-    d = np.arange(-radius, radius + 1)
-    if ok.all():
-        row_ok = (org[None, :, 0] + d[:, None] >= 0) & (org[None, :, 0] + d[:, None] < p)
-        col_ok = (org[None, :, 1] + d[:, None] >= 0) & (org[None, :, 1] + d[:, None] < q)
-        return (row_ok[:, None, :] & col_ok[None, :, :]).reshape(side * side, k_total)
-    ok_pad = np.pad(ok, radius, constant_values=False)
-    allowed = sliding_window_view(ok_pad, (side, side))[org[:, 0], org[:, 1]]
-    return np.ascontiguousarray(allowed.reshape(k_total, -1).T)
+class _CandidateMask:
+    """The legal positions ``ok`` of a block in B, and the legal displacements of blocks.
+
+    Most blocks of a search lie well inside the overlap: every displacement of
+    their window is legal. :meth:`window` finds them from a box count over
+    ``ok`` (an integral image, kept per radius) and gathers the legal
+    displacements of the other ("edge") blocks only.
+    """
+
+    def __init__(self, ok: np.ndarray):
+        self.ok = ok
+        self.all = bool(ok.all())
+        self._padded = {}
+
+    def _padded_ok(self, radius):
+        """``ok`` padded by ``radius`` with False, and the integral image of that."""
+        if radius not in self._padded:
+            pad = _padded(self.ok, ((radius, radius), (radius, radius)))
+            self._padded[radius] = pad, cv2.integral(pad.view(np.uint8), sdepth=cv2.CV_32S)
+        return self._padded[radius]
+
+    def window(self, org, radius):
+        """Legal displacements in ``[-R, R]^2`` of the blocks at ``org``.
+
+        Returns
+        -------
+        n_cand : ndarray, (K,) int64
+            Number of legal displacements of each block.
+        edge : ndarray, (E,) int64
+            The blocks with an illegal displacement.
+        allowed : ndarray, (E, C) bool
+            ``allowed[e, (dr + R) * (2R + 1) + dc + R]``: displacement ``(dr, dc)``
+            of block ``edge[e]`` is legal.
+        """
+        side = 2 * radius + 1
+        rr, cc = org[:, 0], org[:, 1]
+        if self.all:                     # legal = inside B, one axis at a time
+            p, q = self.ok.shape
+            d = np.arange(-radius, radius + 1)
+            row_ok = (rr[None, :] + d[:, None] >= 0) & (rr[None, :] + d[:, None] < p)
+            col_ok = (cc[None, :] + d[:, None] >= 0) & (cc[None, :] + d[:, None] < q)
+            n_rows, n_cols = row_ok.sum(axis=0), col_ok.sum(axis=0)
+            n_cand = (n_rows * n_cols).astype(np.int64)
+            edge = np.flatnonzero((n_rows < side) | (n_cols < side))
+            allowed = row_ok.T[edge][:, :, None] & col_ok.T[edge][:, None, :]
+            return n_cand, edge, allowed.reshape(edge.size, side * side)
+        pad, table = self._padded_ok(radius)
+        # the window of block k is pad[r:r + side, c:c + side] (pad is offset by R)
+        n_cand = ((table[rr + side, cc + side] - table[rr, cc + side])
+                  - (table[rr + side, cc] - table[rr, cc])).astype(np.int64)
+        edge = np.flatnonzero(n_cand < side * side)
+        allowed = window_view(pad, (side, side))[rr[edge], cc[edge]]
+        return n_cand, edge, allowed.reshape(edge.size, side * side)
 
 
 def _threshold(upper, dtype, arith):
@@ -732,7 +943,7 @@ def _threshold(upper, dtype, arith):
 _BLOCKS_PER_CHUNK = 256
 
 
-def _fast_radius(arith, org, radius, ok):
+def _fast_radius(arith, org, radius, cand):
     k_total = org.shape[0]
     disp = np.zeros((k_total, 2), np.int64)
     sad = np.full(k_total, np.inf)
@@ -741,11 +952,11 @@ def _fast_radius(arith, org, radius, ok):
     for s in range(0, k_total, _BLOCKS_PER_CHUNK):
         blocks = np.arange(s, min(s + _BLOCKS_PER_CHUNK, k_total))
         disp[blocks], sad[blocks], n_cand[blocks], n_exact[blocks] = _fast_radius_chunk(
-            arith, blocks, org[blocks], radius, ok)
+            arith, blocks, org[blocks], radius, cand)
     return disp, sad, n_cand, n_exact
 
 
-def _fast_radius_chunk(arith, blocks, org, radius, ok):
+def _fast_radius_chunk(arith, blocks, org, radius, cand):
     """The fast radius search of ``blocks`` (indices into ``arith``) at ``org``."""
     r = radius
     side = 2 * r + 1
@@ -753,61 +964,67 @@ def _fast_radius_chunk(arith, blocks, org, radius, ok):
     ks = np.arange(k_total)
 
     coarse = _TileBounds(arith, org, 4)
-    lb = coarse.window(org, r).reshape(side * side, k_total)
-    allowed = _allowed_window(ok, org, r)                                  # (C, K)
-    n_cand = allowed.sum(axis=0).astype(np.int64)
-    if not allowed.all():
-        lb[~allowed] = np.inf if lb.dtype == np.float64 else np.iinfo(lb.dtype).max
+    # the bounds are computed with the blocks on the fast axis; block-major from here on
+    # (each block's candidates contiguous: a fast argmin, row-wise masks)
+    lb = _transposed(coarse.window(org, r).reshape(side * side, k_total))  # (K, C)
+    n_cand, edge, allowed = cand.window(org, r)                            # allowed: (E, C)
+    if edge.size:                        # illegal displacements never win
+        big = np.inf if lb.dtype == np.float64 else np.iinfo(lb.dtype).max
+        lb[edge] = np.where(allowed, lb[edge], big)
 
-    # 1. the exact SAD at the lowest bound is an upper bound of the optimum
-    seed = np.argmin(lb, axis=0)
+    # 1. the exact SAD at the lowest bound (the first in row-major order of the
+    # displacements) is an upper bound of the optimum
+    seed = np.argmin(lb, axis=1)
     has = n_cand > 0
     seed_k = ks[has]
     seed_c = seed[has]
-    seed_rows = org[seed_k, 0] + seed_c // side - r
-    seed_cols = org[seed_k, 1] + seed_c % side - r
-    seed_val = arith.exact(blocks[seed_k], seed_rows, seed_cols)
-    upper = np.full(k_total, -1.0)
-    upper[seed_k] = seed_val
     # the zero displacement (A is already warped by the rigid fit, so most blocks sit
     # there or close by) often has a lower SAD than the lowest bound's candidate: a
     # tighter upper bound that lets fewer candidates through (the search stays exact)
     centre = r * side + r
-    zero_ok = has & allowed[centre] & (seed != centre)
+    zero_ok = has & cand.ok[org[:, 0], org[:, 1]] & (seed != centre)
     zero_k = ks[zero_ok]
-    zero_val = arith.exact(blocks[zero_k], org[zero_k, 0], org[zero_k, 1])
+    # both sets of exact SADs in one pass
+    first_k = np.concatenate([seed_k, zero_k])
+    first_c = np.concatenate([seed_c, np.full(zero_k.size, centre, dtype=seed_c.dtype)])
+    first_v = arith.exact(blocks[first_k], org[first_k, 0] + first_c // side - r,
+                          org[first_k, 1] + first_c % side - r)
+    seed_val, zero_val = first_v[:seed_k.size], first_v[seed_k.size:]
+    upper = np.full(k_total, -1.0)
+    upper[seed_k] = seed_val
     upper[zero_k] = np.minimum(upper[zero_k], zero_val)
 
     # 2. successive elimination: coarse bound (all candidates), fine bound, exact
     threshold = _threshold(upper, lb.dtype, arith)
     threshold[~has] = 0                  # no candidate: lb is "big" everywhere, nothing kept
-    rest = lb <= threshold[None, :]
-    rest &= allowed
-    rest[seed_c, seed_k] = False
-    rest[centre, zero_k] = False
-    found_k = [seed_k, zero_k]
-    found_c = [seed_c, np.full(zero_k.size, centre, dtype=seed_c.dtype)]
-    found_v = [seed_val, zero_val]
+    rest = lb <= threshold[:, None]
+    if edge.size:
+        rest[edge] &= allowed
+    rest[seed_k, seed_c] = False
+    rest[zero_k, centre] = False
 
-    cc, kk = np.divmod(np.flatnonzero(rest), k_total)
-    rows = org[kk, 0] + cc // side - r
-    cols = org[kk, 1] + cc % side - r
+    kk, cc = np.divmod(np.flatnonzero(rest), side * side)
+    dr, dc = np.divmod(cc, side)
+    rows = org[kk, 0] + (dr - r)
+    cols = org[kk, 1] + (dc - r)
     # the tighter bound pays for its set-up only when many candidates survive
-    levels = [_TileBounds(arith, org, 8)] if len(kk) > _FINE_BOUND_MIN * k_total else []
-    kk, rows, cols, vals = _eliminate(arith, blocks, kk, rows, cols, upper, levels)
-    found_k.append(kk)
-    found_c.append((rows - org[kk, 0] + r) * side + (cols - org[kk, 1] + r))
-    found_v.append(vals)
+    # (_eliminate with that one level, keeping the candidate indices along)
+    if len(kk) > _FINE_BOUND_MIN * k_total:
+        fine = _TileBounds(arith, org, 8).at(kk, rows, cols)
+        keep = fine <= upper[kk] + arith.tol
+        kk, cc, rows, cols = kk[keep], cc[keep], rows[keep], cols[keep]
+    vals = arith.exact(blocks[kk], rows, cols)
 
-    all_k = np.concatenate(found_k)
-    best_c, best_v = _pick_best(k_total, all_k, np.concatenate(found_c),
-                                np.concatenate(found_v))
-    disp = np.stack([best_c // side - r, best_c % side - r], axis=1).astype(np.int64)
+    all_k = np.concatenate([first_k, kk])
+    best_c, best_v = _pick_best(k_total, all_k, np.concatenate([first_c, cc]),
+                                np.concatenate([first_v, vals]))
+    disp = np.stack(np.divmod(best_c, side), axis=1).astype(np.int64, copy=False) - r
     n_exact = np.bincount(all_k, minlength=k_total).astype(np.int64)
     return disp, np.where(has, best_v, np.inf), n_cand, n_exact
 
 
-def _fast_exhaustive(arith, org, ok):
+def _fast_exhaustive(arith, org, cand):
+    ok = cand.ok
     m, n = arith.block
     k_total = org.shape[0]
     q = ok.shape[1]
@@ -819,7 +1036,7 @@ def _fast_exhaustive(arith, org, ok):
 
     # 1. upper bound: the exact optimum within a small radius (the likely answer)
     local_r = int(min(8, max(ok.shape)))
-    local_disp, upper, _, n_exact = _fast_radius(arith, org, local_r, ok)
+    local_disp, upper, _, n_exact = _fast_radius(arith, org, local_r, cand)
     local_k = np.flatnonzero(np.isfinite(upper))
     local_c = ((org[local_k, 0] + local_disp[local_k, 0]) * q
                + org[local_k, 1] + local_disp[local_k, 1])

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+import cv2
 import numpy as np
 
 from kfcore.subblocks import Subblocks, gather_blocks
@@ -55,14 +56,25 @@ def pearson(x, y) -> float:
         return 0.0
     # centred float32 samples, float64 accumulation; einsum, not np.dot (BLAS threads are
     # slow on a shared, busy machine)
-    xc = x.astype(np.float32) - np.float32(x.mean(dtype=np.float64))
-    yc = y.astype(np.float32) - np.float32(y.mean(dtype=np.float64))
+    xc = _centred(x)
+    yc = _centred(y)
     sxx = float(np.einsum("i,i->", xc, xc, dtype=np.float64))
     syy = float(np.einsum("i,i->", yc, yc, dtype=np.float64))
     den = math.sqrt(sxx * syy)
     if den <= 1e-9 * max(x.size, 1):
         return 0.0
     return float(np.clip(np.einsum("i,i->", xc, yc, dtype=np.float64) / den, -1.0, 1.0))
+
+
+def _centred(x: np.ndarray) -> np.ndarray:
+    """``x.astype(float32) - float32(x.mean(dtype=float64))``, in one pass for uint8 samples."""
+    if x.dtype != np.uint8:
+        return x.astype(np.float32) - np.float32(x.mean(dtype=np.float64))
+    # the sum of uint8 values is an integer far below 2**53, exact in any order: cv2's
+    # integer sum over the array is the float64 sum numpy's mean divides by n; the
+    # subtraction casts the uint8 values to float32 exactly, as astype does
+    mean = cv2.sumElems(x)[0] / x.size
+    return np.subtract(x, np.float32(mean), dtype=np.float32)
 
 
 def similarity(blocks: Subblocks, warped_a: np.ndarray, image_b: np.ndarray) -> Similarity:

@@ -21,10 +21,9 @@ import functools
 
 import cv2
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
 from kfcore.overlap import Overlap
-from kfcore.sad import BlockSearcher
+from kfcore.sad import BlockSearcher, ImageTables, candidate_positions_ok, window_view
 
 __all__ = ["Subblocks", "SearchableBlocks", "block_grid", "rebuild_subblocks", "searchable_blocks",
            "gather_blocks", "STATUSES"]
@@ -142,7 +141,7 @@ def _block_grid(shape, block_shape):
 
 def gather_blocks(image: np.ndarray, origins: np.ndarray, block_shape) -> np.ndarray:
     """Pixels of the blocks at ``origins`` as a ``(K, M, N)`` array (a copy; no Python loop)."""
-    windows = sliding_window_view(image, tuple(int(v) for v in block_shape))
+    windows = window_view(np.asarray(image), tuple(int(v) for v in block_shape))
     return windows[origins[:, 0], origins[:, 1]]
 
 
@@ -166,12 +165,17 @@ class SearchableBlocks:
         Inside and textured: the blocks :func:`rebuild_subblocks` searches.
     warped_u8 : ndarray, (H, W) uint8
         Warped A rounded to uint8 (what the SAD search reads).
+    positions_ok : ndarray, (H - M + 1, W - N + 1) bool or None
+        Where a block lies fully inside the overlap mask
+        (:func:`kfcore.sad.candidate_positions_ok`): the candidate positions
+        of the SAD search, and ``inside`` at the grid origins.
     """
 
     inside: np.ndarray
     texture: np.ndarray
     todo: np.ndarray
     warped_u8: np.ndarray
+    positions_ok: np.ndarray | None = None
 
     @property
     def n_todo(self) -> int:
@@ -181,7 +185,7 @@ class SearchableBlocks:
 
 def searchable_blocks(overlap: Overlap, *, block_shape=(16, 16),
                       texture_threshold: float = 4.0) -> SearchableBlocks:
-    """The blocks of the grid inside the overlap and textured (no SAD: integral images only).
+    """The blocks of the grid inside the overlap and textured (no SAD: box sums only).
 
     Their number bounds the similarity of the match from above (``N_k`` counts
     a subset of them and ``r <= 1``), which lets localization skip keyframes
@@ -196,15 +200,21 @@ def searchable_blocks(overlap: Overlap, *, block_shape=(16, 16),
     def box(table):
         return table[r + m, c + n] - table[r, c + n] - table[r + m, c] + table[r, c]
 
-    outside = cv2.integral((~mask).view(np.uint8))
-    inside = box(outside) == 0
+    # a block is inside when every pixel is: the positions where the SAD search may place
+    # a block, read at the grid origins
+    positions_ok = candidate_positions_ok(mask.shape, block, mask)
+    inside = positions_ok[r, c]
     a8 = _as_uint8(warped)
-    s1, s2 = cv2.integral2(a8, sdepth=cv2.CV_64F, sqdepth=cv2.CV_64F)
+    # block sums and sums of squares are integers, exact in both tables: the sums in
+    # int32 while they fit (a far faster integral2 than float64 for both)
+    sdepth = cv2.CV_32S if 255 * a8.size < 2**31 else cv2.CV_64F
+    s1, s2 = cv2.integral2(a8, sdepth=sdepth, sqdepth=cv2.CV_64F)
     area = float(m * n)
     mean = box(s1) / area
     texture = np.sqrt(np.maximum(box(s2) / area - mean * mean, 0.0))
     todo = inside & ~(texture < texture_threshold)
-    return SearchableBlocks(inside=inside, texture=texture, todo=todo, warped_u8=a8)
+    return SearchableBlocks(inside=inside, texture=texture, todo=todo, warped_u8=a8,
+                            positions_ok=positions_ok)
 
 
 #: the search order with ``stop``: every ``_SPREAD``-th block first (spread over the frame)
@@ -215,7 +225,7 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
                       search_radius: int | None = 8, sad_method: str = "fast",
                       texture_threshold: float = 4.0,
                       searchable: SearchableBlocks | None = None,
-                      stop=None, stop_after=(),
+                      stop=None, stop_after=(), tables_b: ImageTables | None = None,
                       ) -> tuple[Subblocks, np.ndarray, np.ndarray] | None:
     """Match the blocks of A's overlap region into B's, and rebuild A's overlap.
 
@@ -248,6 +258,9 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
         the blocks searched with it.
     stop_after : sequence of int
         Counts of searched blocks after which ``stop`` is asked.
+    tables_b : kfcore.sad.ImageTables, optional
+        The search tables of ``image_b`` when it is uint8 and they are already
+        computed (:attr:`kfcore.features.Features.search_tables`); ignored otherwise.
 
     Returns
     -------
@@ -289,8 +302,14 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
     idx = np.flatnonzero(todo)
     b8 = _as_uint8(image_b)
     if idx.size:
+        if tables_b is not None and tables_b.image is not b8:
+            tables_b = None
+        positions_ok = cand.positions_ok
+        if positions_ok is not None and positions_ok.shape != (
+                mask.shape[0] - block[0] + 1, mask.shape[1] - block[1] + 1):
+            positions_ok = None
         searcher = BlockSearcher(a8, b8, block, radius=search_radius, method=sad_method,
-                                 valid_b=mask)
+                                 valid_b=mask, tables_b=tables_b, positions_ok=positions_ok)
         if stop is None:
             parts = [idx]
         else:
@@ -313,15 +332,21 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
     status[searched] = "searched"
 
     rebuilt = np.zeros(warped.shape, dtype=np.float32)
-    rebuilt_mask = np.zeros(warped.shape, dtype=bool)
     placed = np.flatnonzero(searched)
     if placed.size:
         pix = gather_blocks(warped, origins[placed], block)
         target = origins[placed] + displacement[placed]
-        # assignment through writeable overlapping windows lands in the base images;
+        # assignment through writeable overlapping windows lands in the base image;
         # where placed blocks overlap, the later block wins
-        sliding_window_view(rebuilt, block, writeable=True)[target[:, 0], target[:, 1]] = pix
-        sliding_window_view(rebuilt_mask, block, writeable=True)[target[:, 0], target[:, 1]] = True
+        window_view(rebuilt, block, writeable=True)[target[:, 0], target[:, 1]] = pix
+        # covered pixels: a 1 at each block's top-left corner, dilated by the block
+        # anchored at its bottom-right pixel (the union of the placed blocks)
+        corners = np.zeros(warped.shape, dtype=np.uint8)
+        corners[target[:, 0], target[:, 1]] = 1
+        rebuilt_mask = cv2.dilate(corners, np.ones(block, np.uint8),
+                                  anchor=(block[1] - 1, block[0] - 1)).astype(bool)
+    else:
+        rebuilt_mask = np.zeros(warped.shape, dtype=bool)
     blocks = Subblocks(grid_shape=grid, block_shape=block, origins=origins,
                        displacement=displacement, sad=sad, texture=texture, inside=inside,
                        searched=searched, status=status,
