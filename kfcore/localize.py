@@ -397,7 +397,7 @@ class Localizer:
                                      similarities=sims, compared=compared, votes=votes,
                                      fell_back=fell_back, match=res if keep_match else None,
                                      skipped=np.array(skipped, np.int64), upper_bounds=ub,
-                                     n_searches=searches[0])
+                                 n_searches=searches[0])
         if s <= 0:
             reason = f"no keyframe matches (best: {res.reason or 'S = 0'})"
         else:
@@ -409,7 +409,7 @@ class Localizer:
                                  votes=votes, reason=reason, fell_back=fell_back,
                                  match=res if keep_match else None,
                                  skipped=np.array(skipped, np.int64), upper_bounds=ub,
-                                     n_searches=searches[0])
+                                 n_searches=searches[0])
 
 
 @dataclass

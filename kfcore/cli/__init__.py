@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
 
 __all__ = ["main", "UserError"]
@@ -58,6 +59,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kf {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        # the clean-up ran on the way here; what is left of a `kf` run is the interpreter's
+        # shutdown (joining worker processes): a second Ctrl-C must not turn the exit status
+        # 130 into a death by SIGINT (a caller passing argv keeps its own handler)
+        if argv is None:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         print(f"kf {args.command}: interrupted", file=sys.stderr)
         return 130
 
