@@ -349,10 +349,11 @@ class Localizer:
                                    features_a=self.features[i], features_b=feats)
                 aligned.append((int(i), prep))
             aligned.sort(key=lambda item: -item[1].result.n_ceiling_points)   # stable: votes
-            n_searches = 0
+            searches_before = searches[0]          # the limit counts this run's searches
             for i, prep in aligned:
                 best_so_far = np.nanmax(sims) if results else -np.inf
-                if self.max_searches is not None and n_searches >= self.max_searches \
+                if self.max_searches is not None \
+                        and searches[0] - searches_before >= self.max_searches \
                         and best_so_far >= self.min_similarity:
                     skipped.append(i)
                     order_seen.append(i)
@@ -369,7 +370,6 @@ class Localizer:
                     order_seen.append(i)
                     continue
                 res = complete_match(prep, must_reach=best_so_far if best_so_far > 0 else None)
-                n_searches += 1
                 searches[0] += 1
                 order_seen.append(i)
                 if res is None:                         # abandoned: S < best_so_far
