@@ -1,4 +1,4 @@
-"""Benchmark of the SAD subblock search (kfcore.sad) and of the whole ``kfcore.match``.
+"""Benchmark of the SAD subblock search (kfcore.matching.sad) and of the whole ``kfcore.match``.
 
 Prints medians over repeated runs in one process (``--repeat N``, default 30;
 the naive Python loop runs ``max(1, N // 10)`` times). ``--json`` prints ONE
@@ -46,8 +46,8 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from kfcore.sad import search_blocks  # noqa: E402
-from kfcore.synthetic import make_pair  # noqa: E402
+from kfcore.matching.sad import search_blocks  # noqa: E402
+from kfcore.sim.synthetic import make_pair  # noqa: E402
 
 BLOCK = (16, 16)
 RADIUS = 8
@@ -261,8 +261,8 @@ def real_timings(repeat: int) -> dict:
         return {"real_note": f"real images not found at {REAL_PAIRS}"}
     try:
         import kfcore
-        from kfcore.realdata import ceiling_pairs_camera
-        from kfcore.sad import BlockSearcher
+        from kfcore.io.realdata import ceiling_pairs_camera
+        from kfcore.matching.sad import BlockSearcher
     except (ImportError, AttributeError) as exc:
         return {"real_note": f"kfcore.match is not available yet ({exc})"}
     calls = []
@@ -313,8 +313,8 @@ def real_timings(repeat: int) -> dict:
 def match_timings(repeat: int) -> dict:
     try:
         import kfcore
-        from kfcore.features import compute_features
-        from kfcore.params import MatchParams
+        from kfcore.matching.features import compute_features
+        from kfcore.matching.params import MatchParams
         match = kfcore.match
     except (ImportError, AttributeError) as exc:
         msg = f"kfcore.match is not available yet ({exc}); match timings are null"

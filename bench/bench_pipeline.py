@@ -8,13 +8,13 @@ Usage::
 The preset's study and localization runs are rendered once into a cache
 folder (``$KFMAP_CACHE`` or ``~/.cache/kfmap/bench``, not timed), then:
 
-- ``build_s``: :func:`kfcore.global_map.build_map` streaming the study frames
+- ``build_s``: :func:`kfcore.mapping.global_map.build_map` streaming the study frames
   from the PNG folder with ``--workers`` processes (keyframe extraction, loop
   closures, poses), median over ``--repeats``;
 - ``peak_rss_mb``: the largest sum of the resident memory of this process and
   its worker processes during a build, sampled every 20 ms with psutil
   (``ru_maxrss_children_mb`` is the largest single child, from getrusage);
-- ``localize_fps``: frames per second of :func:`kfcore.localize.localize_frames`
+- ``localize_fps``: frames per second of :func:`kfcore.mapping.localize.localize_frames`
   over the first ``--localize-frames`` frames of the localization run, with the
   same workers, median over repeats (the keyframe features are computed before
   the clock starts), with the localizer's defaults (``--shortlist 8
@@ -46,9 +46,9 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from kfcore import sim  # noqa: E402
-from kfcore.frame_source import open_frames  # noqa: E402
-from kfcore.global_map import build_map  # noqa: E402
-from kfcore.localize import Localizer, localize_frames  # noqa: E402
+from kfcore.io.frame_source import open_frames  # noqa: E402
+from kfcore.mapping.global_map import build_map  # noqa: E402
+from kfcore.mapping.localize import Localizer, localize_frames  # noqa: E402
 
 
 def cache_dir() -> Path:

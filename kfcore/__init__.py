@@ -1,41 +1,67 @@
 """kfcore: the engine of keyframe maps seen by an upward-looking camera.
 
-Pure numpy + OpenCV (+ scikit-image). Public names are listed here; the
-implementation lives in one module per stage of the method
-(``../shared/docs/method.md``).
+Pure numpy + OpenCV (+ scikit-image, scipy); no GUI imports. The floor plan
+(``docs/architecture.md``), from the bottom up:
+
+- :mod:`kfcore.camera` -- sign conventions, SE(2) composition, :class:`Camera`;
+- :mod:`kfcore.matching` -- the stages of one pair (features, ceiling points,
+  rigid fit, overlap, subblock SAD rebuild, mismatch check, similarity) and
+  :func:`match`;
+- :mod:`kfcore.keyframe_map` -- the map model the builders fill and the store
+  serialises;
+- :mod:`kfcore.io` -- the zarr store, annotations, frame sources, inputs;
+- :mod:`kfcore.mapping` -- keyframes, the global map, localization, baselines;
+- :mod:`kfcore.evaluation` -- evaluation against ground truth, the report;
+- :mod:`kfcore.sim` -- the simulator; :mod:`kfcore.cli` -- the ``kf`` command.
+
+The names below are the public API: the workbench, the notebooks and the
+command line use kfcore through them (or through a subpackage's ``__all__``).
 """
 
-__version__ = "0.1.0"
-
-from kfcore.camera import (  # noqa: F401
-    Camera,
-    compose,
-    motion_from_relative_pose,
-    relative,
-    relative_pose_from_motion,
-    rotation,
-    wrap_angle,
+from kfcore.version import __version__
+from kfcore.camera import (
+    Camera, compose, motion_from_relative_pose, relative, relative_pose_from_motion,
+    rotation, wrap_angle,
 )
+from kfcore.matching import (
+    CeilingPoints, FeatureMatches, Features, MatchParams, MatchResult, Overlap, RigidFit,
+    Similarity, Subblocks, classify_blocks, compute_features, extract_overlap,
+    find_ceiling_points, fit_rigid, fit_rigid_robust, match, match_features,
+    mismatch_threshold, pearson, read_frame, rebuild_subblocks, similarity, to_gray_float,
+)
+from kfcore.keyframe_map import KeyframeMap, MapLink, SimilarityWindow
+from kfcore.io import (
+    Annotations, StoreError, ceiling_pairs_camera, load_map, open_frames, read_store_info,
+    save_map,
+)
+from kfcore.mapping import (
+    Cancelled, FeatureOnlyLocalizer, FrameLocalization, KeyframeExtraction, LocalizationRun,
+    Localizer, Mosaic, build_map, every_k_map, extract_keyframes, iter_windows,
+    localize_frames, make_mosaic, refine_poses, select_next_keyframe,
+)
+from kfcore.evaluation import evaluate, evaluate_files, read_tum, write_tum
 
-from kfcore.params import MatchParams  # noqa: F401,E402
-from kfcore.features import Features, FeatureMatches, compute_features, match_features  # noqa: F401,E402
-from kfcore.ceiling_points import CeilingPoints, find_ceiling_points  # noqa: F401,E402
-from kfcore.rigid_fit import RigidFit, fit_rigid, fit_rigid_robust  # noqa: F401,E402
-from kfcore.overlap import Overlap, extract_overlap  # noqa: F401,E402
-from kfcore.subblocks import Subblocks, rebuild_subblocks  # noqa: F401,E402
-from kfcore.mismatch import classify_blocks, mismatch_threshold  # noqa: F401,E402
-from kfcore.similarity import Similarity, pearson, similarity  # noqa: F401,E402
-from kfcore.match import MatchResult, match  # noqa: F401,E402
-from kfcore.images import read_frame, to_gray_float  # noqa: F401,E402
-from kfcore.realdata import ceiling_pairs_camera  # noqa: F401,E402
-from kfcore.keyframe_map import KeyframeMap, MapLink, SimilarityWindow  # noqa: F401,E402
-from kfcore.store import StoreError, load_map, read_store_info, save_map  # noqa: F401,E402
-from kfcore.annotations import Annotations  # noqa: F401,E402
-from kfcore.frame_source import open_frames  # noqa: F401,E402
-from kfcore.keyframes import (  # noqa: F401,E402
-    Cancelled, KeyframeExtraction, extract_keyframes, iter_windows, select_next_keyframe)
-from kfcore.global_map import Mosaic, build_map, make_mosaic, refine_poses  # noqa: F401,E402
-from kfcore.localize import (  # noqa: F401,E402
-    FrameLocalization, LocalizationRun, Localizer, localize_frames)
-from kfcore.evaluate import evaluate, evaluate_files, read_tum, write_tum  # noqa: F401,E402
-from kfcore.baselines import FeatureOnlyLocalizer, every_k_map  # noqa: F401,E402
+__all__ = [
+    "__version__",
+    # camera conventions
+    "Camera", "compose", "motion_from_relative_pose", "relative", "relative_pose_from_motion",
+    "rotation", "wrap_angle",
+    # matching
+    "MatchParams", "Features", "FeatureMatches", "compute_features", "match_features",
+    "CeilingPoints", "find_ceiling_points", "RigidFit", "fit_rigid", "fit_rigid_robust",
+    "Overlap", "extract_overlap", "Subblocks", "rebuild_subblocks", "classify_blocks",
+    "mismatch_threshold", "Similarity", "pearson", "similarity", "MatchResult", "match",
+    "read_frame", "to_gray_float",
+    # map model
+    "KeyframeMap", "MapLink", "SimilarityWindow",
+    # io
+    "StoreError", "load_map", "read_store_info", "save_map", "Annotations", "open_frames",
+    "ceiling_pairs_camera",
+    # mapping
+    "Cancelled", "KeyframeExtraction", "extract_keyframes", "iter_windows",
+    "select_next_keyframe", "Mosaic", "build_map", "make_mosaic", "refine_poses",
+    "FrameLocalization", "LocalizationRun", "Localizer", "localize_frames",
+    "FeatureOnlyLocalizer", "every_k_map",
+    # evaluation
+    "evaluate", "evaluate_files", "read_tum", "write_tum",
+]

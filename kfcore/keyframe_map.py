@@ -4,7 +4,7 @@ A :class:`KeyframeMap` holds the keyframe images, their source frame indices,
 their global poses (metres, radians), the map segment of each keyframe (a
 break in the video starts a new segment), the quality of every link between
 consecutive keyframes, the similarity curve of every extraction window, the
-camera, all parameters and the provenance of the map. :mod:`kfcore.store`
+camera, all parameters and the provenance of the map. :mod:`kfcore.io.store`
 writes it to a zarr 3 store and reads it back.
 
 Contract checked by :meth:`KeyframeMap.validate`
@@ -29,11 +29,13 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from kfcore.camera import Camera, compose, relative
+from kfcore.version import __version__
 
 __all__ = [
     "SimilarityWindow",
@@ -177,7 +179,7 @@ def make_provenance(source_path, *, source_sha256: str | None, command: str | No
     source_path : str or os.PathLike
         Video file or image folder the map was built from (stored as given, resolved).
     source_sha256 : str or None
-        :meth:`kfcore.frame_source.FrameSource.sha256` of the source.
+        :meth:`kfcore.io.frame_source.FrameSource.sha256` of the source.
     command : str, optional
         The command line or call that built the map.
     software_version : str, optional
@@ -193,10 +195,8 @@ def make_provenance(source_path, *, source_sha256: str | None, command: str | No
         ``source_path``, ``source_sha256``, ``software``, ``software_version``,
         ``created``, ``command`` and the extra fields.
     """
-    from pathlib import Path
-
     if software_version is None:
-        from kfcore import __version__ as software_version
+        software_version = __version__
     prov = {
         "source_path": str(Path(source_path).resolve()) if source_path is not None else None,
         "source_sha256": source_sha256,

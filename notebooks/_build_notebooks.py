@@ -346,7 +346,7 @@ NB01 = [
     _code('''
     import cv2
     import kfcore
-    from kfcore.realdata import CEILING_FRAMES, CEILING_PAIRS, README_ROTATION_DEG, \\
+    from kfcore.io.realdata import CEILING_FRAMES, CEILING_PAIRS, README_ROTATION_DEG, \\
         ceiling_pairs_camera, default_ceiling_pairs_dir
 
     REAL = Path(os.environ.get("KFMAP_REAL_PAIRS") or default_ceiling_pairs_dir())
@@ -462,7 +462,7 @@ NB02 = [
     '''),
     _code('''
     from kfcore import sim
-    from kfcore.frame_source import open_frames
+    from kfcore.io.frame_source import open_frames
 
     PRESET = os.environ.get("KFMAP_NOTEBOOK_PRESET", "tiny")
     study = sim.simulate(PRESET, run="study", size=(320, 240), seed=0)
@@ -492,14 +492,14 @@ NB02 = [
     _md('''
     ## Keyframe extraction, window by window
 
-    `kfcore.keyframes.extract_keyframes` streams the frames once through
+    `kfcore.mapping.keyframes.extract_keyframes` streams the frames once through
     `iter_windows`, the generator the app's keyframe stepper drives one window
     at a time: for each keyframe, the similarity curve of its window, S_max, the
     chosen next keyframe and why. Only a window of frames and their features is
     in memory, whatever the length of the video.
     '''),
     _code('''
-    from kfcore.keyframes import extract_keyframes, select_next_keyframe
+    from kfcore.mapping.keyframes import extract_keyframes, select_next_keyframe
 
     WINDOW, RATIO = 50, 0.5
     frames_src = open_frames(study_dir / "frames")
@@ -551,7 +551,7 @@ NB02 = [
     _md('''
     ## The global map
 
-    `kfcore.global_map.map_from_extraction` links consecutive keyframes by their
+    `kfcore.mapping.global_map.map_from_extraction` links consecutive keyframes by their
     relative pose (ceiling points, metres), chains the global poses by SE(2)
     composition from the first keyframe's pose (here the true start pose, so
     the map and the ground truth share one frame), refines them with the loop
@@ -560,7 +560,7 @@ NB02 = [
     Against the true poses of the keyframes' frames:
     '''),
     _code('''
-    from kfcore.global_map import map_from_extraction
+    from kfcore.mapping.global_map import map_from_extraction
     from kfcore.keyframe_map import make_provenance
 
     t0 = time.perf_counter()
@@ -608,7 +608,7 @@ NB02 = [
     `s = f / (dx T_z)`; `Mosaic.world_to_pixel` / `pixel_to_world` convert.
     '''),
     _code('''
-    from kfcore.global_map import make_mosaic
+    from kfcore.mapping.global_map import make_mosaic
 
     mosaic = make_mosaic(kmap)
     left, right, bottom, top = mosaic.extent
@@ -625,11 +625,11 @@ NB02 = [
     _md('''
     ## Saving to zarr
 
-    `kfcore.store.save_map` writes one zarr 3 group (atomically: beside, then
-    swapped into place). `kfcore.store.load_map` reads it back and checks it.
+    `kfcore.io.store.save_map` writes one zarr 3 group (atomically: beside, then
+    swapped into place). `kfcore.io.store.load_map` reads it back and checks it.
     '''),
     _code('''
-    from kfcore.store import load_map, save_map
+    from kfcore.io.store import load_map, save_map
 
     map_path = save_map(kmap, OUT / "map.zarr", overwrite=True)
     back = load_map(map_path)
@@ -810,7 +810,7 @@ NB03 = [
     pose, so the map and the ground truth share one frame).
     '''),
     _code('''
-    from kfcore.global_map import build_map, make_mosaic
+    from kfcore.mapping.global_map import build_map, make_mosaic
 
     t0 = time.perf_counter()
     study_frames = [(i, study.render(i)) for i in range(0, len(study), STUDY_STRIDE)]
@@ -831,13 +831,13 @@ NB03 = [
     _md('''
     ## Localizing the frames
 
-    `kfcore.localize.Localizer` computes the keyframes' features once; each frame
+    `kfcore.mapping.localize.Localizer` computes the keyframes' features once; each frame
     is compared with a shortlist of keyframes chosen by ORB descriptor votes
     (and with every keyframe when the shortlist finds nothing above the
     threshold), then composed with the winner's pose.
     '''),
     _code('''
-    from kfcore.localize import Localizer, localize_frames
+    from kfcore.mapping.localize import Localizer, localize_frames
 
     chosen = sorted(set(range(0, len(live), LOCALIZE_STRIDE)) | set(landings.tolist()))
     live_frames = [(i, live.render(i)) for i in chosen]
@@ -856,7 +856,7 @@ NB03 = [
     is given. A covered lens and sensor noise match nothing. A frame of another
     building (the `tiny` preset) can share some texture with a keyframe, but
     its S stays far below what the frames of this building reach. The default
-    threshold (`kfcore.localize.DEFAULT_MIN_SIMILARITY`) is low, to localize
+    threshold (`kfcore.mapping.localize.DEFAULT_MIN_SIMILARITY`) is low, to localize
     every frame of the mapped building; a foreign frame above it is given a
     (wrong) pose, and the table shows whether that happens here. The gap
     between the two kinds of S is the margin a stricter threshold can use.
@@ -879,14 +879,14 @@ NB03 = [
     _md('''
     ## Errors against ground truth
 
-    `kfcore.evaluate.evaluate` associates estimate and ground truth by timestamp
+    `kfcore.evaluation.evaluate.evaluate` associates estimate and ground truth by timestamp
     (the same figures `kf eval` prints, and `evo_ape` agrees with them): the
     position RMSE overall and per region, the share localized, frames placed in
     the wrong room, and the kidnaps recovered on the first frame after landing
     (within 0.5 m).
     '''),
     _code('''
-    from kfcore.evaluate import Trajectory, evaluate, region_lookup
+    from kfcore.evaluation.evaluate import Trajectory, evaluate, region_lookup
 
     region_of = region_lookup(scene)
     gt_sub = gt[gt["index"].isin(chosen)].reset_index(drop=True)
@@ -974,7 +974,7 @@ NB03 = [
     chosen by ORB RANSAC inliers.
     '''),
     _code('''
-    from kfcore.baselines import FeatureOnlyLocalizer, every_k_map
+    from kfcore.mapping.baselines import FeatureOnlyLocalizer, every_k_map
 
     t0 = time.perf_counter()
     kmap_k = every_k_map(iter(study_frames), camera, n_keyframes=len(kmap),
@@ -1034,7 +1034,7 @@ NB03 = [
     import panel as pn
 
     pn.extension()
-    from kfcore.store import save_map
+    from kfcore.io.store import save_map
     from workbench.frames import FrameStore, source_from_run
     from workbench.session import LocalizationState, MapState, Session
     from workbench.views import MapView, SimilarityCurves

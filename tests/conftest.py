@@ -27,6 +27,15 @@ def artifacts_dir() -> Path:
     return ARTIFACTS
 
 
+@pytest.fixture(scope="session")
+def demo(tmp_path_factory):
+    """The `tiny` demo of the workbench (study + localize runs, map), built once into a private cache."""
+    from workbench.demo_data import ensure_demo
+
+    cache = tmp_path_factory.mktemp("kfmap-cache")
+    return ensure_demo("tiny", cache=cache, progress=lambda *a: None)
+
+
 # Hypothesis: a fixed, reproducible search under CI (CI=true); the usual
 # randomised search elsewhere, so developers keep finding new cases.
 import os as _os

@@ -175,7 +175,7 @@ def test_02_keyframes_and_map(kernel_specs, tmp_path, capsys):
                                 "pose_component": 3}
     assert s["mosaic_shape"][0] > 240 and s["mosaic_shape"][1] > 320
     # the store it wrote is a map kfcore reads back, in the notebook's output folder
-    from kfcore.store import load_map
+    from kfcore.io.store import load_map
 
     map_path = Path(s["map_path"])
     assert map_path.is_relative_to(tmp_path / "out")

@@ -3,9 +3,9 @@
 On first use :func:`ensure_demo` renders the study and localize runs of a
 simulator preset (``tiny`` by default, ``paper-site`` on request) with
 :func:`kfcore.sim.write_run`, builds the keyframe map of the study run with
-:func:`kfcore.global_map.build_map` (first keyframe at the run's true start
+:func:`kfcore.mapping.global_map.build_map` (first keyframe at the run's true start
 pose, so map and ground truth share one frame) and saves it with
-:func:`kfcore.store.save_map`. Later calls find it in the cache.
+:func:`kfcore.io.store.save_map`. Later calls find it in the cache.
 
 Cache folder: ``$KFMAP_CACHE`` or ``~/.cache/kfmap``; each demo is one folder
 ``demo-<preset>-<W>x<H>-seed<N>-v<version>/`` with ``study/`` and
@@ -65,7 +65,7 @@ class DemoData:
 def demo_folder(preset: str = "tiny", *, size=(320, 240), seed: int = 0,
                 cache: Path | None = None) -> Path:
     """The cache folder of one demo (it may not exist yet)."""
-    from kfcore import __version__
+    from kfcore.version import __version__
 
     w, h = (int(v) for v in size)
     base = Path(cache) if cache is not None else cache_root()
@@ -82,9 +82,9 @@ def _load(folder: Path, preset: str) -> DemoData:
 
 def _build(tmp: Path, final: Path, preset: str, size, seed: int, progress, workers: int) -> None:
     from kfcore import sim
-    from kfcore.frame_source import open_frames
-    from kfcore.global_map import build_map
-    from kfcore.store import save_map
+    from kfcore.io.frame_source import open_frames
+    from kfcore.mapping.global_map import build_map
+    from kfcore.io.store import save_map
 
     def say(stage, done, total):
         if progress is not None:

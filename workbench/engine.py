@@ -29,19 +29,19 @@ def _get(module: str, name: str):
     return obj
 
 
-# -- matching (kfcore.match, kfcore.features, kfcore.params) -------------------
+# -- matching (kfcore.match, kfcore.matching.features, kfcore.matching.params) -------------------
 def match(frame_a, frame_b, camera, params=None, *, features_a=None, features_b=None):
     """:func:`kfcore.match` (one pair, every intermediate kept)."""
-    fn = _get("kfcore.match", "match")
+    fn = _get("kfcore.matching.match", "match")
     return fn(frame_a, frame_b, camera, params, features_a=features_a, features_b=features_b)
 
 
 def compute_features(frame, params):
-    return _get("kfcore.features", "compute_features")(frame, params)
+    return _get("kfcore.matching.features", "compute_features")(frame, params)
 
 
 def params_class():
-    return _get("kfcore.params", "MatchParams")
+    return _get("kfcore.matching.params", "MatchParams")
 
 
 def default_params():
@@ -66,22 +66,22 @@ def replace_params(params, **changes):
         raise ValueError(str(exc)) from None
 
 
-# -- keyframes, map, localization (kfcore.keyframes, global_map, localize) ----
+# -- keyframes, map, localization (kfcore.mapping.keyframes, global_map, localize) ----
 def build_map(source, camera, params=None, **kwargs):
-    return _get("kfcore.global_map", "build_map")(source, camera, params, **kwargs)
+    return _get("kfcore.mapping.global_map", "build_map")(source, camera, params, **kwargs)
 
 
 def save_map(kmap, path, **kwargs):
-    return _get("kfcore.store", "save_map")(kmap, path, **kwargs)
+    return _get("kfcore.io.store", "save_map")(kmap, path, **kwargs)
 
 
 def load_map(path):
-    return _get("kfcore.store", "load_map")(path)
+    return _get("kfcore.io.store", "load_map")(path)
 
 
 def make_mosaic(kmap, **kwargs):
-    return _get("kfcore.global_map", "make_mosaic")(kmap, **kwargs)
+    return _get("kfcore.mapping.global_map", "make_mosaic")(kmap, **kwargs)
 
 
 def Annotations(store_path, *, author=None):  # noqa: N802 - mirrors the kfcore class name
-    return _get("kfcore.annotations", "Annotations")(store_path, author=author)
+    return _get("kfcore.io.annotations", "Annotations")(store_path, author=author)

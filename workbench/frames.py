@@ -4,7 +4,7 @@ The workbench jumps around a video (sliders for frames A and B, a 50-frame
 window of the stepper), so it needs ``read(i)`` rather than a stream, and
 keeps the last few frames decoded. Three kinds of source:
 
-* a folder of images or a video file, through :func:`kfcore.frame_source.open_frames`
+* a folder of images or a video file, through :func:`kfcore.io.frame_source.open_frames`
   (a simulator output folder ``DIR`` with ``DIR/frames`` and ``DIR/scene.yaml``
   gives the camera and the ground truth too);
 * a simulator run (:func:`kfcore.sim.simulate`), rendered on demand;
@@ -158,7 +158,7 @@ def open_source(path, *, camera=None) -> SourceInfo:
     ValueError
         Not frames kfcore can read (the message says why).
     """
-    from kfcore.frame_source import open_frames
+    from kfcore.io.frame_source import open_frames
 
     p = Path(path).expanduser()
     if not p.exists():

@@ -154,7 +154,7 @@ class Session(param.Parameterized):
                               label=f"keyframes of {map_path}")
         params = kwargs.pop("match_params", None)
         if params is None:
-            from kfcore.localize import params_of_map
+            from kfcore.mapping.localize import params_of_map
 
             params = params_of_map(kmap)
         return cls.from_source(info, camera=kmap.camera, map_path=str(map_path),
@@ -301,9 +301,9 @@ def _as_float_or_nan(value) -> float:
 class StepperState(_BackgroundWork, param.Parameterized):
     """Step keyframe extraction forward and back, or run it to the end.
 
-    Drives :func:`kfcore.keyframes.iter_windows` (the streaming extraction
+    Drives :func:`kfcore.mapping.keyframes.iter_windows` (the streaming extraction
     the map builder uses, so the stepper shows exactly what a build does)
-    over the session's frames: each step is one :class:`kfcore.keyframes.WindowStep`
+    over the session's frames: each step is one :class:`kfcore.mapping.keyframes.WindowStep`
     (the keyframe, its ``W``-frame similarity curve, S_max, the chosen next
     keyframe and why). Steps already computed are kept, so stepping back and
     forth is instant; "run to the end" continues in a background thread with
@@ -334,7 +334,7 @@ class StepperState(_BackgroundWork, param.Parameterized):
     # -- derived ------------------------------------------------------------
     @property
     def current(self):
-        """The shown :class:`kfcore.keyframes.WindowStep` (None before the first step)."""
+        """The shown :class:`kfcore.mapping.keyframes.WindowStep` (None before the first step)."""
         return self.steps[self.position] if 0 <= self.position < len(self.steps) else None
 
     @property
@@ -368,7 +368,7 @@ class StepperState(_BackgroundWork, param.Parameterized):
 
     def _advance(self) -> bool:
         """Compute the next step of the extraction; False at the end of the video."""
-        from kfcore.keyframes import iter_windows
+        from kfcore.mapping.keyframes import iter_windows
 
         with self._lock:
             if self.finished:
@@ -520,7 +520,7 @@ class MapState(_BackgroundWork, param.Parameterized):
         return True
 
     def save_as(self, path, *, overwrite: bool = False) -> bool:
-        """Save the open map to ``path`` (atomic, by kfcore.store) and make it the open one."""
+        """Save the open map to ``path`` (atomic, by kfcore.io.store) and make it the open one."""
         if self.kmap is None:
             return self._fail("no map is open")
         if path is None or not str(path).strip():
@@ -547,7 +547,7 @@ class MapState(_BackgroundWork, param.Parameterized):
     # -- build in the background ---------------------------------------------
     def _build(self, source_path, out_path, camera, params, overwrite, on_done):
         try:
-            from kfcore.frame_source import open_frames
+            from kfcore.io.frame_source import open_frames
 
             info = open_source(source_path, camera=camera)
             cam = camera or info.camera
@@ -635,7 +635,7 @@ class AnnotationState(param.Parameterized):
     Reads are snapshots (:attr:`labels`, :attr:`decisions`, :attr:`signs`,
     :attr:`notes`); :meth:`refresh` re-reads the store, so another browser
     session's work shows up. Each write goes straight to the store through
-    :class:`kfcore.annotations.Annotations` (per-item nodes).
+    :class:`kfcore.io.annotations.Annotations` (per-item nodes).
     """
 
     labels = param.Dict(default={}, doc="keyframe -> region name")
@@ -746,11 +746,11 @@ class AnnotationState(param.Parameterized):
 class LocalizationState(_BackgroundWork, param.Parameterized):
     """Frames localized on the open map, and the similarity to every keyframe.
 
-    Uses :class:`kfcore.localize.Localizer` (keyframe features computed once
+    Uses :class:`kfcore.mapping.localize.Localizer` (keyframe features computed once
     per map). :meth:`update_similarities` compares one frame with *every*
     keyframe (what localization sees, without the shortlist), so a wrong-room
     match is visible; :meth:`run` localizes a frame source in a background
-    thread (:func:`kfcore.localize.localize_frames`, each frame independently)
+    thread (:func:`kfcore.mapping.localize.localize_frames`, each frame independently)
     and, with ground truth, computes the position error of every frame.
     """
 
@@ -802,11 +802,11 @@ class LocalizationState(_BackgroundWork, param.Parameterized):
 
     @property
     def localizer(self):
-        """The :class:`kfcore.localize.Localizer` of the open map (built once per map)."""
+        """The :class:`kfcore.mapping.localize.Localizer` of the open map (built once per map)."""
         if self.maps.kmap is None:
             raise ValueError("open a map first")
         if self._localizer is None:
-            from kfcore.localize import DEFAULT_MIN_SIMILARITY, Localizer
+            from kfcore.mapping.localize import DEFAULT_MIN_SIMILARITY, Localizer
 
             thr = DEFAULT_MIN_SIMILARITY if self.min_similarity is None else self.min_similarity
             self._localizer = Localizer(self.maps.kmap, self.session.match_params,
@@ -872,7 +872,7 @@ class LocalizationState(_BackgroundWork, param.Parameterized):
         return traj
 
     def _run(self, frames, groundtruth, on_done):
-        from kfcore.localize import localize_frames
+        from kfcore.mapping.localize import localize_frames
 
         try:
             loc = self.localizer

@@ -29,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="kf",
         description="Keyframe maps of indoor spaces seen by an upward-looking camera.",
     )
-    from kfcore import __version__
+    from kfcore.version import __version__
 
     parser.add_argument("--version", action="version", version=f"kf {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")

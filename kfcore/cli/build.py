@@ -165,7 +165,7 @@ def first_pose_of_frames_csv(path: Path) -> np.ndarray | None:
 
 
 def match_params_from_args(args):
-    from kfcore.params import MatchParams
+    from kfcore.matching.params import MatchParams
 
     changes = {}
     if getattr(args, "features", None):
@@ -176,7 +176,7 @@ def match_params_from_args(args):
 
 
 def open_input_frames(inputs: InputFrames):
-    from kfcore.frame_source import open_frames
+    from kfcore.io.frame_source import open_frames
 
     return open_frames(inputs.frames)
 
@@ -219,8 +219,8 @@ def _command_line(args) -> str:
 
 
 def run(args) -> int:
-    from kfcore.global_map import build_map
-    from kfcore.store import save_map
+    from kfcore.mapping.global_map import build_map
+    from kfcore.io.store import save_map
 
     inputs = resolve_input(args.input)
     source = open_input_frames(inputs)

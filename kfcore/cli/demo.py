@@ -64,13 +64,13 @@ def _timestamps(frames_csv: Path):
 
 def run(args) -> int:
     from kfcore import sim
-    from kfcore.baselines import FeatureOnlyLocalizer, every_k_map
-    from kfcore.evaluate import read_frames_csv, read_tum, region_lookup, evaluate
-    from kfcore.frame_source import open_frames
-    from kfcore.global_map import build_map, frame_coverage, make_mosaic
-    from kfcore.localize import Localizer, localize_frames, shortlist_recall
-    from kfcore.report import MethodResult, comparison_text, write_report
-    from kfcore.store import save_map
+    from kfcore.mapping.baselines import FeatureOnlyLocalizer, every_k_map
+    from kfcore.evaluation.evaluate import read_frames_csv, read_tum, region_lookup, evaluate
+    from kfcore.io.frame_source import open_frames
+    from kfcore.mapping.global_map import build_map, frame_coverage, make_mosaic
+    from kfcore.mapping.localize import Localizer, localize_frames, shortlist_recall
+    from kfcore.evaluation.report import MethodResult, comparison_text, write_report
+    from kfcore.io.store import save_map
     from kfcore.cli.mosaic import write_mosaic_png
 
     preset = "tiny" if args.quick else args.preset
@@ -121,7 +121,7 @@ def run(args) -> int:
     if args.every < 1:
         raise UserError(f"--every must be >= 1, got {args.every}")
     if args.every > 1:
-        from kfcore.evaluate import Trajectory
+        from kfcore.evaluation.evaluate import Trajectory
 
         keep = np.arange(len(gt)) % args.every == 0
         gt = Trajectory(timestamps=gt.timestamps[keep], poses=gt.poses[keep])
@@ -234,6 +234,6 @@ def _serve(map_path: Path, port: int) -> int:
 
 
 def _empty_trajectory():
-    from kfcore.evaluate import Trajectory
+    from kfcore.evaluation.evaluate import Trajectory
 
     return Trajectory(timestamps=np.zeros(0), poses=np.zeros((0, 3)))

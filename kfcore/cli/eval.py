@@ -38,7 +38,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from kfcore.evaluate import evaluate_files
+    from kfcore.evaluation.evaluate import evaluate_files
 
     gt = Path(args.groundtruth)
     frames = args.frames

@@ -34,7 +34,7 @@ def _stats(stats: dict | None, unit: str = "") -> str:
 
 
 def format_info(info: dict) -> str:
-    """The human-readable text ``kf info`` prints for :func:`kfcore.store.read_store_info`."""
+    """The human-readable text ``kf info`` prints for :func:`kfcore.io.store.read_store_info`."""
     cam = info["camera"]
     lines = [
         f"map            {info['path']}",
@@ -64,7 +64,7 @@ def format_info(info: dict) -> str:
 
 
 def run(args) -> int:
-    from kfcore.store import StoreError, read_store_info
+    from kfcore.io.store import StoreError, read_store_info
 
     try:
         info = read_store_info(args.map)

@@ -50,7 +50,7 @@ def timestamps_for(inputs, args, n_hint=None):
 
 
 def add_localizer_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--shortlist`` and ``--max-searches`` (see :class:`kfcore.localize.Localizer`)."""
+    """``--shortlist`` and ``--max-searches`` (see :class:`kfcore.mapping.localize.Localizer`)."""
     parser.add_argument("--shortlist", type=int, default=8,
                         help="keyframes compared per frame, chosen by ORB descriptor votes "
                              "(default 8; 0 = compare every keyframe in full)")
@@ -61,7 +61,7 @@ def add_localizer_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def localizer_options(args) -> dict:
-    """The :class:`kfcore.localize.Localizer` keywords of :func:`add_localizer_arguments`."""
+    """The :class:`kfcore.mapping.localize.Localizer` keywords of :func:`add_localizer_arguments`."""
     if args.shortlist < 0:
         raise UserError(f"--shortlist must be >= 0, got {args.shortlist}")
     if args.max_searches < 0:
@@ -83,7 +83,7 @@ def register(subparsers) -> None:
     add_camera_arguments(p)
     p.add_argument("--min-similarity", dest="min_similarity", type=float, default=None,
                    help="S below which a frame is not localized (default: "
-                        "kfcore.localize.DEFAULT_MIN_SIMILARITY = 10)")
+                        "kfcore.mapping.localize.DEFAULT_MIN_SIMILARITY = 10)")
     add_localizer_arguments(p)
     p.add_argument("--workers", type=int, default=1, help="processes")
     p.add_argument("--frames", metavar="frames.csv",
@@ -95,8 +95,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from kfcore.localize import DEFAULT_MIN_SIMILARITY, Localizer, localize_frames
-    from kfcore.store import load_map
+    from kfcore.mapping.localize import DEFAULT_MIN_SIMILARITY, Localizer, localize_frames
+    from kfcore.io.store import load_map
     from kfcore.cli.build import open_input_frames
 
     kmap = load_map(args.map)

@@ -4,7 +4,7 @@ Camera: ``--camera cam.yaml`` (keys fx, fy, cx, cy, width, height,
 ceiling_height, as :meth:`kfcore.Camera.to_dict` writes them); otherwise a
 ``camera.yaml`` beside the images; otherwise, for the real
 ``ceiling_pairs`` folder, its README camera
-(:func:`kfcore.realdata.ceiling_pairs_camera`); otherwise a 100-degree
+(:func:`kfcore.io.realdata.ceiling_pairs_camera`); otherwise a 100-degree
 field-of-view camera under a 2.5 m ceiling, with a note that metres are then
 approximate.
 """
@@ -52,7 +52,7 @@ def load_camera(path) -> Camera:
 
 
 def _is_ceiling_pairs_folder(folder: Path) -> bool:
-    from kfcore.realdata import CEILING_FRAMES
+    from kfcore.io.realdata import CEILING_FRAMES
 
     return folder.name == "ceiling_pairs" or all(
         (folder / f"{n}.png").is_file() for n in CEILING_FRAMES)
@@ -67,7 +67,7 @@ def resolve_camera(camera_path, image_path: Path, shape) -> tuple[Camera, str]:
     if beside.is_file():
         return load_camera(beside), str(beside)
     if _is_ceiling_pairs_folder(image_path.parent):
-        from kfcore.realdata import ceiling_pairs_camera
+        from kfcore.io.realdata import ceiling_pairs_camera
 
         cam = ceiling_pairs_camera()
         if (cam.width, cam.height) != (w, h):
@@ -78,7 +78,7 @@ def resolve_camera(camera_path, image_path: Path, shape) -> tuple[Camera, str]:
 
 
 def _params(args):
-    from kfcore.params import MatchParams
+    from kfcore.matching.params import MatchParams
 
     changes = {}
     if args.features is not None:
@@ -202,8 +202,8 @@ def write_report(res, path) -> Path:
 
 
 def _run_match(args) -> int:
-    from kfcore.images import read_frame
-    from kfcore.match import match
+    from kfcore.matching.images import read_frame
+    from kfcore.matching.match import match
 
     params = _params(args)
     pa, pb = Path(args.image_a), Path(args.image_b)
@@ -236,9 +236,9 @@ def list_images(folder) -> list[Path]:
 def _run_pairs(args) -> int:
     from tqdm import tqdm
 
-    from kfcore.features import compute_features
-    from kfcore.images import read_frame
-    from kfcore.match import match
+    from kfcore.matching.features import compute_features
+    from kfcore.matching.images import read_frame
+    from kfcore.matching.match import match
 
     paths = list_images(args.folder)
     if len(paths) < 2:

@@ -62,8 +62,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from kfcore.global_map import make_mosaic
-    from kfcore.store import load_map
+    from kfcore.mapping.global_map import make_mosaic
+    from kfcore.io.store import load_map
 
     if not str(args.out).lower().endswith(".png"):
         raise UserError(f"--out must be a .png file, got {args.out}")

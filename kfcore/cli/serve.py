@@ -46,7 +46,7 @@ def run(args) -> int:
         path = Path(args.map).expanduser()
         if not path.exists():
             raise UserError(f"{path}: no such map store")
-        from kfcore.store import load_map
+        from kfcore.io.store import load_map
 
         load_map(path)  # a bad store is a one-line error here, before any server starts
         map_path = str(path.resolve())

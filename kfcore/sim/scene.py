@@ -22,7 +22,7 @@ import yaml
 
 from kfcore.sim.geometry import (clip_convex, is_convex, make_ccw, points_in_convex,
                                  polygon_area, segment_point_distance)
-from kfcore.synthetic import TEXTURES
+from kfcore.sim.synthetic import TEXTURES
 
 __all__ = [
     "SceneError", "Surface", "CeilingObject", "Furniture", "WallFeature", "Space", "Doorway",

@@ -139,7 +139,7 @@ def test_annotation_survives_reload_and_shows_in_a_second_context(server, new_pa
     # the first page picks it up by itself (periodic re-read of the store)
     expect(pg.locator(".kf-ann-table")).to_contain_text("second reviewer was here",
                                                        timeout=ACTION_TIMEOUT)
-    from kfcore.annotations import Annotations
+    from kfcore.io.annotations import Annotations
 
     ann = Annotations(server.map_path)
     assert ann.labels()[1] == label
@@ -205,7 +205,7 @@ def test_sign_placed_by_clicking_the_keyframe_image(server, new_page, artifacts_
     box = canvas.bounding_box()
     pg.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
     expect(pg.locator(".kf-ann-table")).to_contain_text(name, timeout=ACTION_TIMEOUT)
-    from kfcore.annotations import Annotations
+    from kfcore.io.annotations import Annotations
 
     sign = [s for s in Annotations(server.map_path).signs() if s["name"] == name][0]
     assert sign["keyframe"] == 0 and sign["u"] is not None

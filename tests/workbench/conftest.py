@@ -1,4 +1,4 @@
-"""Fixtures of the headless workbench tests: the built-in demo on the `tiny` preset."""
+"""Fixtures of the headless workbench tests, over the `tiny` demo of ``tests/conftest.py``."""
 
 from __future__ import annotations
 
@@ -8,17 +8,8 @@ import pytest
 
 
 @pytest.fixture(scope="session")
-def demo(tmp_path_factory):
-    """The `tiny` demo (study + localize runs, map), built once into a private cache."""
-    from workbench.demo_data import ensure_demo
-
-    cache = tmp_path_factory.mktemp("kfmap-cache")
-    return ensure_demo("tiny", cache=cache, progress=lambda *a: None)
-
-
-@pytest.fixture(scope="session")
 def demo_map(demo):
-    from kfcore.store import load_map
+    from kfcore.io.store import load_map
 
     return load_map(demo.map_path)
 

@@ -7,7 +7,7 @@ import json
 import pandas as pd
 import pytest
 
-from kfcore.annotations import Annotations
+from kfcore.io.annotations import Annotations
 from workbench.session import AnnotationState, MapState
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from kfcore.store import load_map
+from kfcore.io.store import load_map
 from workbench.demo_data import cache_root, demo_folder, ensure_demo
 
 

@@ -81,7 +81,7 @@ def test_session_from_map_uses_the_maps_source_and_parameters(demo):
     s = Session.from_map(demo.map_path)
     assert s.map_path == str(demo.map_path)
     assert s.n_frames > 50           # the study frames, found from the map's provenance
-    from kfcore.store import load_map
+    from kfcore.io.store import load_map
 
     kmap = load_map(demo.map_path)
     assert s.match_params.to_dict() == kmap.params["match"]

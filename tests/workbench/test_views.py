@@ -82,7 +82,7 @@ def test_maps_panel_bad_path_message_keeps_the_map(workbench):
 
 
 def test_annotation_panel_writes_through(session, map_copy):
-    from kfcore.annotations import Annotations
+    from kfcore.io.annotations import Annotations
     from workbench.session import AnnotationState, MapState
 
     m = MapState()

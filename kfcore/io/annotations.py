@@ -1,0 +1,501 @@
+"""Annotations inside a map store, written one item at a time.
+
+Layout, under the map's ``annotations`` group::
+
+    annotations/labels/<keyframe>/zarr.json      region label of a keyframe
+    annotations/decisions/<keyframe>/zarr.json   accept / reject of a keyframe
+    annotations/signs/<id>/zarr.json             a named ground-truth sign
+    annotations/notes/<id>/zarr.json             a free-text note
+
+Each item is a tiny zarr 3 group whose attributes are the record (plain zarr
+reads it: ``zarr.open_group(path)["annotations/signs"]``). An item is written
+to a hidden temporary name and renamed into place, so a reader never sees half
+an item, and no write ever touches another item: two processes annotating
+the same map lose nothing of each other's work. Every record carries its
+``kind``, ``id``, ``created`` and ``written`` times (ISO 8601 UTC) and an
+optional ``author``.
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import io
+import json
+import math
+import os
+import re
+from datetime import datetime, timezone
+from pathlib import Path
+import secrets
+import shutil
+import warnings
+
+import numpy as np
+
+from kfcore.io.store import StoreError, read_root_attributes, resolve_store
+
+__all__ = ["Annotations", "ANNOTATION_KINDS", "CSV_COLUMNS", "create_annotations_group",
+           "count_items", "copy_items", "merge_items"]
+
+ANNOTATION_KINDS = ("labels", "decisions", "signs", "notes")
+GROUP = "annotations"
+ANNOTATIONS_SCHEMA_VERSION = 1
+CSV_COLUMNS = ("kind", "id", "keyframe", "region", "accepted", "name", "u", "v", "x", "y", "text",
+               "author", "created", "written")
+_SIGN_FIELDS = ("name", "keyframe", "u", "v", "x", "y")
+
+
+def _group_doc(attributes: dict) -> bytes:
+    return json.dumps({"zarr_format": 3, "node_type": "group", "attributes": attributes},
+                      indent=2, allow_nan=False).encode("utf-8")
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(str(folder), os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _write_file_atomic(target: Path, data: bytes) -> None:
+    tmp = target.parent / f".{target.name}.{secrets.token_hex(6)}.tmp"
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    _fsync_dir(target.parent)
+
+
+def _write_item_dir(kind_dir: Path, key: str, data: bytes) -> None:
+    """Put ``data`` at ``kind_dir/key/zarr.json`` so a reader sees all of it or nothing."""
+    item = kind_dir / key
+    if not item.exists():
+        tmp = kind_dir / f".{key}.{secrets.token_hex(6)}.tmp"
+        tmp.mkdir()
+        try:
+            with open(tmp / "zarr.json", "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.rename(tmp, item)
+            _fsync_dir(kind_dir)
+            return
+        except OSError as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    _write_file_atomic(item / "zarr.json", data)
+
+
+def _remove_item_dir(kind_dir: Path, key: str) -> bool:
+    item = kind_dir / key
+    trash = kind_dir / f".{key}.{secrets.token_hex(6)}.trash"
+    try:
+        os.rename(item, trash)
+    except FileNotFoundError:
+        return False
+    shutil.rmtree(trash, ignore_errors=True)
+    _fsync_dir(kind_dir)
+    return True
+
+
+def create_annotations_group(store_folder) -> Path:
+    """Create an empty ``annotations`` group (with its four kinds) in a store folder."""
+    root = Path(store_folder) / GROUP
+    root.mkdir(exist_ok=True)
+    if not (root / "zarr.json").exists():
+        _write_file_atomic(root / "zarr.json", _group_doc({
+            "kfmap_annotations": {"schema_version": ANNOTATIONS_SCHEMA_VERSION},
+            "description": "one group per item; attributes are the record"}))
+    for kind in ANNOTATION_KINDS:
+        sub = root / kind
+        sub.mkdir(exist_ok=True)
+        if not (sub / "zarr.json").exists():
+            _write_file_atomic(sub / "zarr.json", _group_doc({"kind": kind}))
+    return root
+
+
+def _scan(store_folder) -> dict:
+    """``{(kind, key): bytes}`` of every item of a store folder (any kind folder)."""
+    out = {}
+    root = Path(store_folder) / GROUP
+    if not root.is_dir():
+        return out
+    for kind_dir in root.iterdir():
+        if kind_dir.name.startswith(".") or not kind_dir.is_dir():
+            continue
+        for item in kind_dir.iterdir():
+            if item.name.startswith("."):
+                continue
+            try:
+                out[(kind_dir.name, item.name)] = (item / "zarr.json").read_bytes()
+            except (FileNotFoundError, NotADirectoryError):
+                continue
+    return out
+
+
+def count_items(store_folder) -> dict:
+    """Number of items of each kind in a store folder (``{"labels": 3, ...}``)."""
+    counts = {kind: 0 for kind in ANNOTATION_KINDS}
+    for kind, _key in _scan(store_folder):
+        counts[kind] = counts.get(kind, 0) + 1
+    return counts
+
+
+def copy_items(src_folder, dst_folder) -> dict:
+    """Copy every annotation item of one store folder into another (used by ``save_map``).
+
+    Returns
+    -------
+    dict
+        ``{(kind, key): bytes}`` of what was copied, for :func:`merge_items`.
+    """
+    src_root, dst_root = Path(src_folder) / GROUP, Path(dst_folder) / GROUP
+    create_annotations_group(dst_folder)
+    if not src_root.is_dir():
+        return {}
+    for kind_dir in src_root.iterdir():  # kinds a newer version may have added
+        if kind_dir.name.startswith(".") or not kind_dir.is_dir():
+            continue
+        dst_kind = dst_root / kind_dir.name
+        if not dst_kind.exists():
+            dst_kind.mkdir()
+            meta = kind_dir / "zarr.json"
+            _write_file_atomic(dst_kind / "zarr.json",
+                               meta.read_bytes() if meta.is_file() else _group_doc({}))
+    items = _scan(src_folder)
+    for (kind, key), data in items.items():
+        _write_item_dir(dst_root / kind, key, data)
+    return items
+
+
+def merge_items(old_folder, new_folder, snapshot: dict) -> None:
+    """Carry over annotation writes that reached ``old_folder`` after :func:`copy_items`.
+
+    A three-way merge against ``snapshot`` (what was copied): an item changed
+    or added in the old store, and untouched in the new one since the copy, is
+    written into the new store; an item removed from the old store and
+    untouched in the new one is removed there too.
+    """
+    old_items, new_items = _scan(old_folder), _scan(new_folder)
+    new_root = Path(new_folder) / GROUP
+    for key, data in old_items.items():
+        if snapshot.get(key) == data:
+            continue
+        if new_items.get(key) == snapshot.get(key):
+            (new_root / key[0]).mkdir(exist_ok=True)
+            _write_item_dir(new_root / key[0], key[1], data)
+    for key, data in snapshot.items():
+        if key not in old_items and new_items.get(key) == data:
+            _remove_item_dir(new_root / key[0], key[1])
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _finite(value, what: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
+                                                                      np.floating)):
+        raise ValueError(f"{what} must be a number, got {value!r}")
+    out = float(value)
+    if not math.isfinite(out):
+        raise ValueError(f"{what} must be finite, got {value!r}")
+    return out
+
+
+def _item_id(value, prefix: str) -> str:
+    """An id as :meth:`Annotations.add_sign` / ``add_note`` make them; never a path."""
+    if not isinstance(value, str) or not re.fullmatch(rf"{prefix}-[0-9a-f]{{1,64}}", value):
+        raise ValueError(f"{value!r} is not a {prefix} id (ids look like {prefix}-0123456789abcdef)")
+    return value
+
+
+def _text(value, what: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise ValueError(f"{what} must be a non-empty string, got {value!r}")
+    return value.strip()
+
+
+class Annotations:
+    """The annotations of one map store; every change is written at once.
+
+    Parameters
+    ----------
+    store_path : str or os.PathLike
+        A map store written by :func:`kfcore.io.store.save_map`.
+    author : str, optional
+        Recorded with every item this object writes.
+
+    Raises
+    ------
+    StoreError
+        ``store_path`` is not a kfmap store.
+    """
+
+    def __init__(self, store_path, *, author: str | None = None):
+        self.path = Path(store_path)
+        if author is not None:
+            author = _text(author, "author")
+        self.author = author
+        folder, _attrs = read_root_attributes(self.path)
+        if not (folder / GROUP / "zarr.json").is_file():
+            create_annotations_group(folder)
+
+    def __repr__(self) -> str:
+        return f"Annotations({str(self.path)!r}, author={self.author!r})"
+
+    # -- the store ------------------------------------------------------------
+    def _folder(self) -> Path:
+        folder = resolve_store(self.path)
+        if not (folder / "zarr.json").is_file():
+            raise StoreError(f"{self.path}: the map store is gone")
+        return folder
+
+    def _kind_dir(self, kind: str) -> Path:
+        d = self._folder() / GROUP / kind
+        if not d.is_dir():
+            create_annotations_group(self._folder())
+        return d
+
+    def _map_shape(self) -> tuple[int, int, int]:
+        """``(K, height, width)`` of the map's keyframe images, from the metadata."""
+        folder = self._folder()
+        try:
+            doc = json.loads((folder / "keyframes" / "image" / "zarr.json").read_text("utf-8"))
+            k, h, w = (int(n) for n in doc["shape"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise StoreError(f"{self.path}: cannot read the keyframe count ({exc})") from None
+        return k, h, w
+
+    def _keyframe(self, keyframe, what: str = "keyframe") -> int:
+        if isinstance(keyframe, (bool, np.bool_)) or not isinstance(keyframe, (int, np.integer)):
+            raise ValueError(f"{what} must be an integer keyframe index, got {keyframe!r}")
+        keyframe = int(keyframe)
+        k = self._map_shape()[0]
+        if not 0 <= keyframe < k:
+            raise ValueError(f"{what} {keyframe} is out of range: the map has {k} keyframes "
+                             f"(0..{k - 1})")
+        return keyframe
+
+    def _write(self, kind: str, key: str, record: dict) -> None:
+        data = _group_doc(record)
+        for attempt in range(10):
+            try:
+                _write_item_dir(self._kind_dir(kind), key, data)
+                return
+            except FileNotFoundError:
+                # A save_map swapped the map folder between our temporary write and its rename:
+                # write again, into the map now in place.
+                if attempt == 9:
+                    raise
+
+    def _read(self, kind: str, key: str) -> dict | None:
+        try:
+            return json.loads((self._kind_dir(kind) / key / "zarr.json").read_bytes())["attributes"]
+        except (FileNotFoundError, NotADirectoryError):
+            return None
+
+    def _items(self, kind: str) -> list[dict]:
+        out = []
+        kind_dir = self._kind_dir(kind)
+        for item in kind_dir.iterdir():
+            if item.name.startswith("."):
+                continue
+            try:
+                out.append(json.loads((item / "zarr.json").read_bytes())["attributes"])
+            except (FileNotFoundError, NotADirectoryError):
+                continue  # removed while we listed
+            except (ValueError, KeyError, TypeError) as exc:
+                warnings.warn(f"{self.path}: skipping unreadable annotation {kind}/{item.name} "
+                              f"({exc})", stacklevel=3)
+        return out
+
+    def _record(self, kind: str, key: str, fields: dict, created: str | None = None) -> dict:
+        now = _now()
+        return {"kind": kind.rstrip("s"), "id": key, **fields, "author": self.author,
+                "created": created or now, "written": now}
+
+    # -- labels and decisions -----------------------------------------------------
+    def set_label(self, keyframe: int, region: str) -> None:
+        """Label ``keyframe`` with a region name (replaces its previous label)."""
+        keyframe = self._keyframe(keyframe)
+        region = _text(region, "region")
+        old = self._read("labels", str(keyframe))
+        self._write("labels", str(keyframe), self._record(
+            "labels", str(keyframe), {"keyframe": keyframe, "region": region},
+            created=old.get("created") if old else None))
+
+    def clear_label(self, keyframe: int) -> bool:
+        """Remove the label of ``keyframe``; ``False`` if it had none."""
+        keyframe = self._keyframe(keyframe)
+        return _remove_item_dir(self._kind_dir("labels"), str(keyframe))
+
+    def set_decision(self, keyframe: int, accepted: bool) -> None:
+        """Accept (``True``) or reject (``False``) ``keyframe``."""
+        keyframe = self._keyframe(keyframe)
+        if not isinstance(accepted, bool):
+            raise ValueError(f"accepted must be True or False, got {accepted!r}")
+        old = self._read("decisions", str(keyframe))
+        self._write("decisions", str(keyframe), self._record(
+            "decisions", str(keyframe), {"keyframe": keyframe, "accepted": accepted},
+            created=old.get("created") if old else None))
+
+    def clear_decision(self, keyframe: int) -> bool:
+        """Remove the decision on ``keyframe``; ``False`` if there was none."""
+        keyframe = self._keyframe(keyframe)
+        return _remove_item_dir(self._kind_dir("decisions"), str(keyframe))
+
+    # -- signs ------------------------------------------------------------------------
+    def _sign_fields(self, name, keyframe, u, v, x, y) -> dict:
+        name = _text(name, "sign name")
+        if keyframe is not None:
+            keyframe = self._keyframe(keyframe, "sign keyframe")
+        if (u is None) != (v is None):
+            raise ValueError("a sign on a keyframe image needs both u and v (pixels)")
+        if (x is None) != (y is None):
+            raise ValueError("a sign on the map needs both x and y (metres)")
+        if u is None and x is None:
+            raise ValueError("a sign needs a place: keyframe with u, v (pixels) or x, y (metres)")
+        if u is not None:
+            if keyframe is None:
+                raise ValueError("u, v place a sign on a keyframe image: give the keyframe too")
+            u, v = _finite(u, "u"), _finite(v, "v")
+            _k, h, w = self._map_shape()
+            if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
+                raise ValueError(f"(u, v) = ({u}, {v}) is outside the {w}x{h} keyframe image")
+        if x is not None:
+            x, y = _finite(x, "x"), _finite(y, "y")
+        return {"name": name, "keyframe": keyframe, "u": u, "v": v, "x": x, "y": y}
+
+    def add_sign(self, name: str, *, keyframe: int | None = None, u: float | None = None,
+                 v: float | None = None, x: float | None = None, y: float | None = None) -> str:
+        """Place a named ground-truth sign; returns its id.
+
+        Parameters
+        ----------
+        name : str
+            Non-empty name of the sign.
+        keyframe : int, optional
+            The keyframe image the sign was placed on.
+        u, v : float, optional
+            Pixel position on that keyframe image (both or neither).
+        x, y : float, optional
+            Position on the mosaic / map in metres (both or neither).
+        """
+        fields = self._sign_fields(name, keyframe, u, v, x, y)
+        key = f"sign-{secrets.token_hex(8)}"
+        self._write("signs", key, self._record("signs", key, fields))
+        return key
+
+    def update_sign(self, id: str, **fields) -> dict:
+        """Change fields (``name``, ``keyframe``, ``u``, ``v``, ``x``, ``y``) of a sign; returns it."""
+        unknown = sorted(set(fields) - set(_SIGN_FIELDS))
+        if unknown:
+            raise ValueError(f"unknown sign field(s) {', '.join(unknown)}; "
+                             f"known: {', '.join(_SIGN_FIELDS)}")
+        id = _item_id(id, "sign")
+        old = self._read("signs", id)
+        if old is None:
+            raise ValueError(f"no sign with id {id!r} in {self.path}")
+        merged = {k: old.get(k) for k in _SIGN_FIELDS}
+        merged.update(fields)
+        record = self._record("signs", id, self._sign_fields(**merged), created=old.get("created"))
+        self._write("signs", id, record)
+        return record
+
+    def remove_sign(self, id: str) -> None:
+        """Delete a sign; ValueError if there is no such sign."""
+        if not _remove_item_dir(self._kind_dir("signs"), _item_id(id, "sign")):
+            raise ValueError(f"no sign with id {id!r} in {self.path}")
+
+    # -- notes ------------------------------------------------------------------------
+    def add_note(self, text: str, *, keyframe: int | None = None) -> str:
+        """Add a free-text note, on the whole map or on one keyframe; returns its id."""
+        text = _text(text, "note text")
+        if keyframe is not None:
+            keyframe = self._keyframe(keyframe, "note keyframe")
+        key = f"note-{secrets.token_hex(8)}"
+        self._write("notes", key, self._record("notes", key, {"text": text, "keyframe": keyframe}))
+        return key
+
+    def remove_note(self, id: str) -> None:
+        """Delete a note; ValueError if there is no such note."""
+        if not _remove_item_dir(self._kind_dir("notes"), _item_id(id, "note")):
+            raise ValueError(f"no note with id {id!r} in {self.path}")
+
+    # -- reading ------------------------------------------------------------------------
+    def labels(self) -> dict[int, str]:
+        """``{keyframe: region}``."""
+        return {int(r["keyframe"]): r["region"]
+                for r in sorted(self._items("labels"), key=lambda r: r["keyframe"])}
+
+    def decisions(self) -> dict[int, bool]:
+        """``{keyframe: accepted}``."""
+        return {int(r["keyframe"]): bool(r["accepted"])
+                for r in sorted(self._items("decisions"), key=lambda r: r["keyframe"])}
+
+    def signs(self) -> list[dict]:
+        """All sign records, oldest first."""
+        return sorted(self._items("signs"), key=lambda r: (r.get("created", ""), r["id"]))
+
+    def notes(self) -> list[dict]:
+        """All note records, oldest first."""
+        return sorted(self._items("notes"), key=lambda r: (r.get("created", ""), r["id"]))
+
+    def to_records(self) -> dict:
+        """Every annotation as plain JSON: ``{"labels": [...], "decisions": [...], ...}``."""
+        return {
+            "schema": "kfmap.annotations",
+            "schema_version": ANNOTATIONS_SCHEMA_VERSION,
+            "map": str(self.path),
+            "labels": sorted(self._items("labels"), key=lambda r: r["keyframe"]),
+            "decisions": sorted(self._items("decisions"), key=lambda r: r["keyframe"]),
+            "signs": self.signs(),
+            "notes": self.notes(),
+        }
+
+    def __len__(self) -> int:
+        return sum(count_items(self._folder()).get(kind, 0) for kind in ANNOTATION_KINDS)
+
+    def export_json(self, path) -> Path:
+        """Write :meth:`to_records` to a JSON file (atomically); returns the path."""
+        path = Path(path)
+        _write_file_atomic(path, json.dumps(self.to_records(), indent=2).encode("utf-8"))
+        return path
+
+    def export_csv(self, path) -> Path:
+        """Write every item as one CSV row with a ``kind`` column; returns the path.
+
+        Columns: ``kind, id, keyframe, region, accepted, name, u, v, x, y,
+        text, author, created, written``; fields a kind does not have are empty.
+        """
+        path = Path(path)
+        records = self.to_records()
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore",
+                                lineterminator="\n")
+        writer.writeheader()
+        for kind in ANNOTATION_KINDS:
+            for rec in records[kind]:
+                writer.writerow({k: ("" if rec.get(k) is None else rec.get(k)) for k in CSV_COLUMNS})
+        _write_file_atomic(path, buf.getvalue().encode("utf-8"))
+        return path

@@ -1,0 +1,96 @@
+"""The sign conventions of kfcore.camera, proven on exact geometry."""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from kfcore.camera import (Camera, compose, motion_from_relative_pose, relative,
+                           relative_pose_from_motion, rotation, wrap_angle)
+from kfcore.sim.synthetic import make_pair
+
+poses = st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(-math.pi, math.pi))
+
+
+@given(poses, poses)
+def test_compose_inverts_relative(a, b):
+    back = compose(a, relative(a, b))
+    assert np.allclose(back[:2], b[:2], atol=1e-9)
+    assert abs(float(wrap_angle(back[2] - b[2]))) < 1e-9
+
+
+@given(poses, poses)
+def test_ceiling_points_follow_the_documented_motion(a, b):
+    """q_B = R(alpha) q_A + tau for any ceiling point, with alpha, tau from the poses."""
+    cam = Camera.from_fov(320, 240, ceiling_height=2.5)
+    rng = np.random.default_rng(0)
+    world = np.column_stack([rng.uniform(-30, 30, 20), rng.uniform(-30, 30, 20), np.full(20, 2.5)])
+    qa = cam.pixels_to_metres(cam.project_world(world, a))
+    qb = cam.pixels_to_metres(cam.project_world(world, b))
+    alpha, tau = motion_from_relative_pose(relative(a, b))
+    assert np.allclose((rotation(alpha) @ qa.T).T + tau, qb, atol=1e-8)
+    rel = relative_pose_from_motion(alpha, tau)
+    assert np.allclose(compose(a, rel)[:2], b[:2], atol=1e-8)
+
+
+def test_forward_is_plus_u_and_left_is_plus_v():
+    cam = Camera.from_fov(320, 240, ceiling_height=2.0)
+    u, v = cam.project_world([[1.0, 0.0, 2.0]], (0.0, 0.0, 0.0))[0]
+    assert u > cam.cx and abs(v - cam.cy) < 1e-9
+    u, v = cam.project_world([[0.0, 1.0, 2.0]], (0.0, 0.0, 0.0))[0]
+    assert v > cam.cy and abs(u - cam.cx) < 1e-9
+    # facing +Y, the point at +Y is forward
+    u, v = cam.project_world([[0.0, 1.0, 2.0]], (0.0, 0.0, math.pi / 2))[0]
+    assert u > cam.cx and abs(v - cam.cy) < 1e-9
+
+
+def test_eq24_reading_global_heading_matches_ground_truth():
+    """Chaining relative poses reproduces a trajectory only when eq. (24) rotates
+    by the global heading; the printed reading (relative heading) drifts."""
+    truth = [np.array([0.0, 0.0, 0.0])]
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        truth.append(compose(truth[-1], [rng.uniform(0.3, 1.0), rng.uniform(-0.3, 0.3),
+                                         rng.uniform(-0.6, 0.6)]))
+    rels = [relative(p, q) for p, q in zip(truth, truth[1:])]
+    chained = [truth[0]]
+    printed = [truth[0]]
+    for d in rels:
+        chained.append(compose(chained[-1], d))
+        x, y, h = printed[-1]
+        xy = rotation(d[2]) @ d[:2] + np.array([x, y])  # eq. 24 as printed
+        printed.append(np.array([xy[0], xy[1], h + d[2]]))
+    assert np.allclose(np.array(chained)[:, :2], np.array(truth)[:, :2], atol=1e-9)
+    assert np.abs(np.array(printed)[:, :2] - np.array(truth)[:, :2]).max() > 0.5
+
+
+@pytest.mark.parametrize("angle", [-25.0, 0.0, 12.0])
+def test_synthetic_pair_motion_matches_warp(angle):
+    """Warping A by the documented pixel motion reproduces B on the shared area."""
+    pair = make_pair("brick", angle_deg=angle, shift_px=(15.0, -8.0))
+    cam = pair.camera
+    warped = cv2.warpAffine(pair.frame_a, pair.motion_px, (cam.width, cam.height),
+                            flags=cv2.INTER_LINEAR, borderValue=0)
+    cover = cv2.warpAffine(np.ones_like(pair.frame_a), pair.motion_px, (cam.width, cam.height),
+                           flags=cv2.INTER_NEAREST, borderValue=0).astype(bool)
+    cover = cv2.erode(cover.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    diff = np.abs(warped.astype(float) - pair.frame_b.astype(float))[cover]
+    assert cover.mean() > 0.5
+    assert diff.mean() < 8.0
+
+
+def test_camera_validation_names_the_field():
+    with pytest.raises(ValueError, match="ceiling_height"):
+        Camera(fx=100, fy=100, cx=10, cy=10, width=20, height=20, ceiling_height=0)
+    with pytest.raises(ValueError, match="missing ceiling_height"):
+        Camera.from_dict({"fx": 1, "fy": 1, "cx": 0, "cy": 0, "width": 2, "height": 2})
+
+
+def test_scaled_camera_keeps_the_field_of_view():
+    cam = Camera.from_fov(640, 480, fov_deg=100)
+    half = cam.scaled(320, 240)
+    assert half.fx == pytest.approx(cam.fx / 2)
+    assert half.cx == pytest.approx((320 - 1) / 2)
