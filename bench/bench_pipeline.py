@@ -8,7 +8,7 @@ Usage::
 The preset's study and localization runs are rendered once into a cache
 folder (``$KFMAP_CACHE`` or ``~/.cache/kfmap/bench``, not timed), then:
 
-- ``build_s``: :func:`kfcore.mapping.global_map.build_map` streaming the study frames
+- ``build_s``: :func:`kfcore.mapping.build.build_map` streaming the study frames
   from the PNG folder with ``--workers`` processes (keyframe extraction, loop
   closures, poses), median over ``--repeats``;
 - ``peak_rss_mb``: the largest sum of the resident memory of this process and
@@ -47,8 +47,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from kfcore import sim  # noqa: E402
 from kfcore.io.frame_source import open_frames  # noqa: E402
-from kfcore.mapping.global_map import build_map  # noqa: E402
-from kfcore.mapping.localize import Localizer, localize_frames  # noqa: E402
+from kfcore.mapping import build_map  # noqa: E402
+from kfcore.mapping import Localizer, localize_frames  # noqa: E402
 
 
 def cache_dir() -> Path:

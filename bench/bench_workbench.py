@@ -35,7 +35,7 @@ sys.path.insert(0, str(REPO / "tests" / "browser"))
 from server_util import CHROMIUM, CHROMIUM_ARGS, start_server, stop_server  # noqa: E402
 
 # Finds the shadow root holding the S text, observes it, and timestamps the
-# select's change event; everything in page time (performance.now()).
+# block-size box's Enter key press; everything in page time (performance.now()).
 INSTALL_JS = r"""
 () => {
   function find(root, css) {
@@ -48,7 +48,7 @@ INSTALL_JS = r"""
   }
   const s = find(document, '.kf-S');
   const host = find(document, '.kf-param-block-shape');
-  const sel = host && host[0].shadowRoot ? find(host[0].shadowRoot, 'select') : null;
+  const sel = host && host[0].shadowRoot ? find(host[0].shadowRoot, 'input') : null;
   if (!s || !sel) return false;
   window.__kf = {root: s[1], last: s[0].textContent, start: 0, changed: 0};
   const obs = new MutationObserver(() => {
@@ -59,8 +59,9 @@ INSTALL_JS = r"""
     }
   });
   obs.observe(s[1], {subtree: true, childList: true, characterData: true});
-  sel[0].addEventListener('change', () => { window.__kf.start = performance.now(); },
-                          {capture: true});
+  // the block size is a text box "(rows, columns)": the change is sent when Enter is pressed
+  sel[0].addEventListener('keydown', (e) => {
+    if (e.key === 'Enter') window.__kf.start = performance.now(); }, {capture: true});
   return true;
 }
 """
@@ -86,12 +87,13 @@ def run(repeats: int, settle_s: float) -> dict:
             page.wait_for_timeout(int(settle_s * 1000))
             if not page.evaluate(INSTALL_JS):
                 raise RuntimeError("could not find the S text or the block-size widget")
-            sel = page.locator(".kf-param-block-shape select")
-            values = ["12", "16"]
+            box = page.locator(".kf-param-block-shape input").first
+            values = ["(12, 12)", "(16, 16)"]
             answers, matches = [], []
             for i in range(repeats):
                 page.evaluate("() => { window.__kf.changed = 0; window.__kf.start = 0; }")
-                sel.select_option(values[i % 2])
+                box.fill(values[i % 2])
+                box.press("Enter")
                 page.wait_for_function(
                     "() => window.__kf.changed > 0 && window.__kf.start > 0", timeout=60_000,
                     polling=20)

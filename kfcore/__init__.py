@@ -4,6 +4,8 @@ Pure numpy + OpenCV (+ scikit-image, scipy); no GUI imports. The floor plan
 (``docs/architecture.md``), from the bottom up:
 
 - :mod:`kfcore.camera` -- sign conventions, SE(2) composition, :class:`Camera`;
+- :mod:`kfcore.parameters` -- how a tunable is declared (frozen, validated,
+  its rule in the field's metadata);
 - :mod:`kfcore.matching` -- the stages of one pair (features, ceiling points,
   rigid fit, overlap, subblock SAD rebuild, mismatch check, similarity) and
   :func:`match`;
@@ -19,6 +21,7 @@ command line use kfcore through them (or through a subpackage's ``__all__``).
 """
 
 from kfcore.version import __version__
+from kfcore.parameters import Parameters, field_rule
 from kfcore.camera import (
     Camera, compose, motion_from_relative_pose, relative, relative_pose_from_motion,
     rotation, wrap_angle,
@@ -29,20 +32,20 @@ from kfcore.matching import (
     find_ceiling_points, fit_rigid, fit_rigid_robust, match, match_features,
     mismatch_threshold, pearson, read_frame, rebuild_subblocks, similarity, to_gray_float,
 )
-from kfcore.keyframe_map import KeyframeMap, MapLink, SimilarityWindow
+from kfcore.keyframe_map import KeyframeMap, MapLink, SimilarityWindow, make_provenance
 from kfcore.io import (
-    Annotations, StoreError, ceiling_pairs_camera, load_map, open_frames, read_store_info,
-    save_map,
+    Annotations, Input, StoreError, Trajectory, ceiling_pairs_camera, load_map, open_frames,
+    open_input, read_store_info, read_tum, save_map, write_tum,
 )
 from kfcore.mapping import (
-    Cancelled, FeatureOnlyLocalizer, FrameLocalization, KeyframeExtraction, LocalizationRun,
-    Localizer, Mosaic, build_map, every_k_map, extract_keyframes, iter_windows,
+    DEFAULT_MIN_SIMILARITY, Cancelled, FeatureOnlyLocalizer, FrameLocalization, KeyframeExtraction,
+    LocalizationRun, Localizer, LocalizerParams, Mosaic, PoseGraphParams, build_map, every_k_map, extract_keyframes, iter_windows,
     localize_frames, make_mosaic, refine_poses, select_next_keyframe,
 )
-from kfcore.evaluation import evaluate, evaluate_files, read_tum, write_tum
+from kfcore.evaluation import evaluate, evaluate_files
 
 __all__ = [
-    "__version__",
+    "__version__", "Parameters", "field_rule",
     # camera conventions
     "Camera", "compose", "motion_from_relative_pose", "relative", "relative_pose_from_motion",
     "rotation", "wrap_angle",
@@ -53,15 +56,16 @@ __all__ = [
     "mismatch_threshold", "Similarity", "pearson", "similarity", "MatchResult", "match",
     "read_frame", "to_gray_float",
     # map model
-    "KeyframeMap", "MapLink", "SimilarityWindow",
+    "KeyframeMap", "MapLink", "SimilarityWindow", "make_provenance",
     # io
     "StoreError", "load_map", "read_store_info", "save_map", "Annotations", "open_frames",
-    "ceiling_pairs_camera",
+    "open_input", "Input", "ceiling_pairs_camera", "Trajectory", "read_tum", "write_tum",
     # mapping
     "Cancelled", "KeyframeExtraction", "extract_keyframes", "iter_windows",
     "select_next_keyframe", "Mosaic", "build_map", "make_mosaic", "refine_poses",
     "FrameLocalization", "LocalizationRun", "Localizer", "localize_frames",
-    "FeatureOnlyLocalizer", "every_k_map",
+    "FeatureOnlyLocalizer", "every_k_map", "PoseGraphParams", "LocalizerParams",
+    "DEFAULT_MIN_SIMILARITY",
     # evaluation
-    "evaluate", "evaluate_files", "read_tum", "write_tum",
+    "evaluate", "evaluate_files",
 ]

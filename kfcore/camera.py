@@ -45,12 +45,16 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 import math
+import os
+from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+import yaml
 
 __all__ = [
     "Camera",
+    "CAMERA_FIELDS",
     "rotation",
     "wrap_angle",
     "compose",
@@ -58,6 +62,10 @@ __all__ = [
     "relative_pose_from_motion",
     "motion_from_relative_pose",
 ]
+
+
+#: The fields of a camera description, in the order :meth:`Camera.to_dict` writes them.
+CAMERA_FIELDS = ("fx", "fy", "cx", "cy", "width", "height", "ceiling_height")
 
 
 def rotation(angle: float) -> np.ndarray:
@@ -181,16 +189,98 @@ class Camera:
     @classmethod
     def from_dict(cls, data: Mapping) -> "Camera":
         """Build from a mapping with the field names; a missing key is named."""
-        missing = [k for k in ("fx", "fy", "cx", "cy", "width", "height", "ceiling_height")
-                   if k not in data]
+        missing = [k for k in CAMERA_FIELDS if k not in data]
         if missing:
             raise ValueError(f"camera description is missing {', '.join(missing)}")
         return cls(fx=float(data["fx"]), fy=float(data["fy"]), cx=float(data["cx"]),
                    cy=float(data["cy"]), width=int(data["width"]), height=int(data["height"]),
                    ceiling_height=float(data["ceiling_height"]))
 
+    @classmethod
+    def from_yaml(cls, path, *, overrides: Mapping | None = None) -> "Camera":
+        """Read a camera file: the only reader of camera YAML in the project.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            A YAML file with ``fx, fy, cx, cy`` (pixels), ``width, height``
+            (pixels, whole numbers) and ``ceiling_height`` (metres above the
+            camera), at the top level or under ``camera:`` (so a simulator
+            ``scene.yaml`` is a camera file too). Other keys are ignored.
+        overrides : mapping, optional
+            Field values that replace the file's or supply the ones it lacks
+            (command-line flags such as ``--ceiling-height``).
+
+        Returns
+        -------
+        Camera
+
+        Raises
+        ------
+        FileNotFoundError
+            ``path`` does not exist.
+        ValueError
+            One line naming the file and the problem: unreadable file, YAML
+            syntax error (with its line and column), not a mapping, missing
+            fields, a value that is not a number, a width or height that is not
+            a whole number, or a value the camera refuses (see the class).
+        """
+        path = Path(os.fspath(path))
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no such camera file")
+        if path.is_dir():
+            raise ValueError(f"{path}: is a folder, not a camera file")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a UTF-8 text file, so not a camera YAML file") from None
+        except OSError as exc:
+            raise ValueError(f"{path}: cannot read the camera file ({exc.strerror})") from None
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{path}: not valid YAML ({_yaml_problem(exc)})") from None
+        if isinstance(doc, dict) and "camera" in doc:
+            doc = doc["camera"]       # the camera block of a simulator scene.yaml
+        if not isinstance(doc, dict):
+            raise ValueError(f"{path}: does not describe a camera (expected a mapping with "
+                             f"{', '.join(CAMERA_FIELDS)}, at the top level or under 'camera:')")
+        data = {**doc, **(overrides or {})}
+        missing = [k for k in CAMERA_FIELDS if k not in data]
+        if missing:
+            hint = (" (ceiling_height is the height of the ceiling above the camera, metres)"
+                    if "ceiling_height" in missing else "")
+            raise ValueError(f"{path}: the camera is missing {', '.join(missing)}{hint}")
+        values = {}
+        for name in CAMERA_FIELDS:
+            value = _number(data[name])
+            if value is None:
+                raise ValueError(f"{path}: {name} must be a number, got {data[name]!r}")
+            if name in ("width", "height"):
+                if not (math.isfinite(value) and value == int(value)):
+                    raise ValueError(f"{path}: {name} must be a whole number of pixels, "
+                                     f"got {data[name]!r}")
+                value = int(value)
+            values[name] = value
+        try:
+            return cls(**values)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {str(exc).removeprefix('Camera.')}") from None
+
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def check_frame_size(self, width: int, height: int, *, name: str = "frame",
+                         whose: str = "the camera") -> None:
+        """Raise a one-line ValueError when a frame of ``width x height`` is not this camera's size.
+
+        The one frame-vs-camera check of the project (frames, keyframe images,
+        sources); ``name`` says which frame, ``whose`` which camera.
+        """
+        if (int(width), int(height)) != (self.width, self.height):
+            raise ValueError(f"{name} is {int(width)} x {int(height)} pixels but {whose} is "
+                             f"{self.width} x {self.height}; give the camera of these frames "
+                             "(Camera.scaled for a resized video)")
 
     def scaled(self, width: int, height: int) -> "Camera":
         """The same camera resampled to another image size."""
@@ -266,3 +356,25 @@ class Camera:
         c = self.principal_point
         t = S @ np.asarray(tau_m, dtype=float) + c - A @ c
         return np.hstack([A, t[:, None]])
+
+
+def _number(value) -> float | None:
+    """``value`` as a float when it is a number (or text of one, as YAML 1.1 leaves ``1e2``), else None."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return None
+    return None
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """A PyYAML error in one line: its problem and where (PyYAML's own text spans several lines)."""
+    problem = getattr(exc, "problem", None) or getattr(exc, "context", None) or type(exc).__name__
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return " ".join(f"{problem}{where}".split())

@@ -316,9 +316,7 @@ class KeyframeMap:
         k, h, w = img.shape
         if k == 0:
             raise ValueError("the map has no keyframes (images is empty)")
-        if (h, w) != (self.camera.height, self.camera.width):
-            raise ValueError(f"images are {w}x{h} but the camera is "
-                             f"{self.camera.width}x{self.camera.height}")
+        self.camera.check_frame_size(w, h, name="each keyframe image")
         fi = self.frame_indices
         if fi.shape != (k,) or fi.dtype.kind not in "iu":
             raise ValueError(f"frame_indices must be ({k},) integers, got shape {fi.shape} {fi.dtype}")

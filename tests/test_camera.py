@@ -94,3 +94,106 @@ def test_scaled_camera_keeps_the_field_of_view():
     half = cam.scaled(320, 240)
     assert half.fx == pytest.approx(cam.fx / 2)
     assert half.cx == pytest.approx((320 - 1) / 2)
+
+
+# -- Camera.from_yaml: the one camera-file reader ---------------------------------------
+GOOD_CAMERA = {"fx": 134.26, "fy": 134.5, "cx": 159.5, "cy": 119.5, "width": 320, "height": 240,
+               "ceiling_height": 2.5}
+
+
+def _write(path, text):
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_from_yaml_reads_a_camera_file(tmp_path):
+    import yaml
+
+    path = _write(tmp_path / "camera.yaml", yaml.safe_dump(GOOD_CAMERA))
+    assert Camera.from_yaml(path) == Camera(**GOOD_CAMERA)
+    # what Camera.to_dict writes reads back exactly
+    cam = Camera.from_fov(640, 480, fov_deg=90.0, ceiling_height=2.8)
+    assert Camera.from_yaml(_write(tmp_path / "c2.yaml", yaml.safe_dump(cam.to_dict()))) == cam
+
+
+def test_from_yaml_reads_the_camera_block_of_a_simulator_scene(tmp_path):
+    import yaml
+
+    doc = {"camera": {**GOOD_CAMERA, "camera_height": 0.3, "fov_deg": 100.0},
+           "simulation": {"run": "study"}, "scene": {"name": "x"}}
+    assert Camera.from_yaml(_write(tmp_path / "scene.yaml", yaml.safe_dump(doc))) == \
+        Camera(**GOOD_CAMERA)
+
+
+def test_from_yaml_overrides_replace_or_complete_the_file(tmp_path):
+    import yaml
+
+    partial = {k: v for k, v in GOOD_CAMERA.items() if k != "ceiling_height"}
+    path = _write(tmp_path / "cam.yaml", yaml.safe_dump(partial))
+    cam = Camera.from_yaml(path, overrides={"ceiling_height": 3.0, "fx": 140.0})
+    assert cam.ceiling_height == 3.0 and cam.fx == 140.0 and cam.fy == GOOD_CAMERA["fy"]
+
+
+def _one_line_error(path, match):
+    with pytest.raises(ValueError) as info:
+        Camera.from_yaml(path)
+    message = str(info.value)
+    assert "\n" not in message, message
+    assert str(path) in message, message
+    assert match in message, message
+    return message
+
+
+def test_from_yaml_missing_key_is_named(tmp_path):
+    import yaml
+
+    partial = {k: v for k, v in GOOD_CAMERA.items() if k not in ("ceiling_height", "cy")}
+    path = _write(tmp_path / "cam.yaml", yaml.safe_dump(partial))
+    msg = _one_line_error(path, "missing cy, ceiling_height")
+    assert "fx" not in msg.split("missing")[1]
+
+
+def test_from_yaml_syntax_error_is_one_line(tmp_path):
+    path = _write(tmp_path / "cam.yaml", "fx: 134.26\nfy: [1, 2\ncx: 3\n")
+    _one_line_error(path, "not valid YAML")
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("fx", "abc", "fx must be a number"),
+    ("fy", "[1, 2]", "fy must be a number"),
+    ("cx", "true", "cx must be a number"),
+    ("width", "320.5", "width must be a whole number"),
+    ("height", "", "height must be a number"),        # 'height:' alone is null
+    ("ceiling_height", "-2.5", "ceiling_height must be a positive"),
+    ("fx", ".nan", "fx must be a positive finite"),
+])
+def test_from_yaml_bad_values_are_named(tmp_path, field, value, words):
+    lines = [f"{k}: {value if k == field else v}" for k, v in GOOD_CAMERA.items()]
+    path = _write(tmp_path / "cam.yaml", "\n".join(lines) + "\n")
+    _one_line_error(path, words)
+
+
+def test_from_yaml_accepts_numbers_pyyaml_reads_as_text(tmp_path):
+    # PyYAML (YAML 1.1) reads 1.3426e2 as a float but 1e2 as a string; both mean a number
+    lines = [f"{k}: {v}" for k, v in GOOD_CAMERA.items() if k != "fx"] + ["fx: 1e2"]
+    path = _write(tmp_path / "cam.yaml", "\n".join(lines) + "\n")
+    assert Camera.from_yaml(path).fx == 100.0
+
+
+@pytest.mark.parametrize("text, words", [
+    ("- 1\n- 2\n", "does not describe a camera"),
+    ("", "does not describe a camera"),
+    ("camera: 3\n", "does not describe a camera"),
+])
+def test_from_yaml_not_a_mapping(tmp_path, text, words):
+    _one_line_error(_write(tmp_path / "cam.yaml", text), words)
+
+
+def test_from_yaml_missing_or_unreadable_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such camera file") as info:
+        Camera.from_yaml(tmp_path / "nope.yaml")
+    assert str(tmp_path / "nope.yaml") in str(info.value)
+    (tmp_path / "folder.yaml").mkdir()
+    _one_line_error(tmp_path / "folder.yaml", "is a folder")
+    (tmp_path / "bin.yaml").write_bytes(b"fx: \xff\xfe\n")
+    _one_line_error(tmp_path / "bin.yaml", "not a UTF-8 text file")

@@ -91,7 +91,7 @@ def _mutations():
         ("images 2-D", setattr_("images", lambda m: m.images[0]), r"images must be \(K, H, W\)"),
         ("images float", setattr_("images", lambda m: m.images.astype(float)), "images must be uint8"),
         ("images empty", setattr_("images", lambda m: m.images[:0]), "no keyframes"),
-        ("image size", setattr_("images", lambda m: m.images[:, :, :-1]), "images are 63x48 but the camera is 64x48"),
+        ("image size", setattr_("images", lambda m: m.images[:, :, :-1]), "keyframe image is 63 x 48 pixels but the camera is 64 x 48"),
         ("frame count", setattr_("frame_indices", lambda m: m.frame_indices[:-1]), r"frame_indices must be \(10,\)"),
         ("frame negative", setattr_("frame_indices", lambda m: m.frame_indices - 5), "non-negative"),
         ("frame order", setattr_("frame_indices", lambda m: m.frame_indices[::-1].copy()), "strictly increasing"),

@@ -7,6 +7,14 @@ working folder, with ``KFMAP_NOTEBOOK_QUICK=1`` (the small settings each
 notebook describes) and ``KFMAP_NOTEBOOK_OUT`` pointing into that folder.
 A cell that raises fails the test with the cell and its traceback.
 
+What runs is the committed ``.ipynb``, the file a reader opens in Jupyter;
+its cells are those of the paired ``py:percent`` source (jupytext), which
+``tests/test_notebooks_clean.py`` checks, so executing the ``.ipynb`` runs the
+reviewed source too without needing jupytext here. The notebooks import their
+shared helper ``notebooks/nbsetup.py``; Jupyter finds it because a kernel
+starts in the notebook's folder, and the tests put ``notebooks/`` on
+``PYTHONPATH`` since their kernel runs in a temporary folder.
+
 Beyond "it runs", every notebook's last cell (tagged ``summary``) prints one
 line ``KFMAP_SUMMARY {json}`` with the figures it computed, and the tests
 assert on them (known answers from the simulator's ground truth), on the
@@ -31,6 +39,8 @@ pytest.importorskip("ipykernel", reason="ipykernel is a test dependency (pyproje
 
 from jupyter_client.kernelspec import KernelSpecManager  # noqa: E402
 from jupyter_client.manager import KernelManager  # noqa: E402
+
+from kfcore.io import load_map  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = REPO / "notebooks"
@@ -71,9 +81,10 @@ def _execute(name: str, kernel_specs: Path, workdir: Path):
         "KFMAP_NOTEBOOK_OUT": str(out),
         "KFMAP_CACHE": str(workdir / "cache"),
         "MPLBACKEND": "Agg",
-        "PYTHONPATH": os.pathsep.join([str(REPO)] + [p for p in
-                                                     env.get("PYTHONPATH", "").split(os.pathsep)
-                                                     if p]),
+        # the project, and notebooks/ for the notebooks' helper module (nbsetup)
+        "PYTHONPATH": os.pathsep.join([str(REPO), str(NOTEBOOKS)]
+                                      + [p for p in env.get("PYTHONPATH", "").split(os.pathsep)
+                                         if p]),
         "PYDEVD_DISABLE_FILE_VALIDATION": "1",
     })
     ksm = KernelSpecManager(kernel_dirs=[str(kernel_specs)])
@@ -175,8 +186,6 @@ def test_02_keyframes_and_map(kernel_specs, tmp_path, capsys):
                                 "pose_component": 3}
     assert s["mosaic_shape"][0] > 240 and s["mosaic_shape"][1] > 320
     # the store it wrote is a map kfcore reads back, in the notebook's output folder
-    from kfcore.io.store import load_map
-
     map_path = Path(s["map_path"])
     assert map_path.is_relative_to(tmp_path / "out")
     kmap = load_map(map_path)

@@ -2,27 +2,25 @@
 
 Two layers, as in the HoloViz habit of keeping state apart from views:
 
-* :mod:`workbench.session` -- the state, in ``param.Parameterized`` classes that
+* :mod:`workbench.state` -- the state, in ``param.Parameterized`` classes that
   never import Panel (``Session``, ``PairState``, ``StepperState``,
-  ``MapState``, ``AnnotationState``, ``LocalizationState``). They are usable and
-  testable headless: set a parameter, read the state.
+  ``MapState``, ``AnnotationState``, ``LocalizationState``, and
+  ``MatchParamsMirror``, the matching parameters as parameters). They are
+  usable and testable headless: set a parameter, read the state.
 * :mod:`workbench.plots` -- HoloViews element builders (one figure each).
 * :mod:`workbench.views` -- thin ``pn.viewable.Viewer`` classes that show the
   state with those plots (``PairInspector``, ``KeyframeStepper``, ``MapView``,
-  ``SimilarityCurves``, ``AnnotationPanel``, ``MapsPanel`` and ``Workbench``).
-  The app (``apps/workbench.py``) and the notebooks show the same objects.
+  ``SimilarityCurves``, ``AnnotationPanel``, ``MapsPanel`` and ``Workbench``),
+  one module each. The app (``apps/workbench.py``) and the notebooks show the
+  same objects.
 
-Importing this package does not import Panel; import :mod:`workbench.views`
-for that.
+The workbench uses kfcore only through its public names (``from kfcore
+import X`` or ``from kfcore.<subpackage> import X``). Importing this package
+does not import Panel; import :mod:`workbench.views` for that.
 """
 
-from workbench.session import (  # noqa: F401
-    AnnotationState,
-    LocalizationState,
-    MapState,
-    PairState,
-    Session,
-    StepperState,
+from workbench.state import (
+    AnnotationState, LocalizationState, MapState, PairState, Session, StepperState,
 )
 
 __all__ = ["Session", "PairState", "StepperState", "MapState", "AnnotationState",

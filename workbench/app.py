@@ -13,9 +13,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from workbench.demo_data import ensure_demo
+from workbench.demo_data import PRESETS, ensure_demo
 from workbench.frames import open_source
-from workbench.session import Session, _cannot
+from workbench.state import Session, cannot_message
 from workbench.views import Workbench
 
 __all__ = ["build_app", "demo_workbench", "map_workbench"]
@@ -25,7 +25,15 @@ DEMO_PRESET_ENV = "KFMAP_DEMO_PRESET"
 
 
 def demo_workbench(preset: str | None = None, **kwargs) -> Workbench:
-    """A workbench on the built-in demo (built on first use)."""
+    """A workbench on the built-in demo (built on first use).
+
+    Parameters
+    ----------
+    preset : str, optional
+        Demo preset (default ``$KFMAP_DEMO_PRESET`` or ``tiny``).
+    **kwargs
+        More :class:`Workbench` parameters.
+    """
     preset = preset or os.environ.get(DEMO_PRESET_ENV, "tiny")
     demo = ensure_demo(preset)
     session = Session.from_path(demo.study, map_path=demo.map_path)
@@ -36,7 +44,15 @@ def demo_workbench(preset: str | None = None, **kwargs) -> Workbench:
 
 
 def map_workbench(map_path, **kwargs) -> Workbench:
-    """A workbench on a map store (frames from the map's source when reachable)."""
+    """A workbench on a map store (frames from the map's source when reachable).
+
+    Parameters
+    ----------
+    map_path : str or Path
+        The map store (MAP.zarr).
+    **kwargs
+        More :class:`Workbench` parameters.
+    """
     session = Session.from_map(map_path)
     return Workbench(session=session, title="kfmap workbench", **kwargs)
 
@@ -58,10 +74,8 @@ def build_app(map_path=None, *, preset: str | None = None) -> Workbench:
         try:
             wb = map_workbench(p)
         except Exception as exc:  # shown in the page, never a traceback
-            problem = _cannot("open", p, exc)
+            problem = cannot_message("open", p, exc)
     if wb is None:
-        from workbench.demo_data import PRESETS
-
         if preset is not None and preset not in PRESETS:
             problem = (f"unknown demo {preset!r} (choose {', '.join(PRESETS)})"
                        if problem is None else problem)

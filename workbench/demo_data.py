@@ -3,9 +3,9 @@
 On first use :func:`ensure_demo` renders the study and localize runs of a
 simulator preset (``tiny`` by default, ``paper-site`` on request) with
 :func:`kfcore.sim.write_run`, builds the keyframe map of the study run with
-:func:`kfcore.mapping.global_map.build_map` (first keyframe at the run's true start
-pose, so map and ground truth share one frame) and saves it with
-:func:`kfcore.io.store.save_map`. Later calls find it in the cache.
+:func:`kfcore.build_map` (first keyframe at the run's true start pose, so map
+and ground truth share one frame) and saves it with :func:`kfcore.save_map`.
+Later calls find it in the cache.
 
 Cache folder: ``$KFMAP_CACHE`` or ``~/.cache/kfmap``; each demo is one folder
 ``demo-<preset>-<W>x<H>-seed<N>-v<version>/`` with ``study/`` and
@@ -26,6 +26,9 @@ from pathlib import Path
 import shutil
 import time
 from typing import Callable
+
+from kfcore import __version__, build_map, open_frames, save_map
+from kfcore.sim import simulate, write_run
 
 __all__ = ["DemoData", "cache_root", "demo_folder", "ensure_demo", "PRESETS"]
 
@@ -65,8 +68,6 @@ class DemoData:
 def demo_folder(preset: str = "tiny", *, size=(320, 240), seed: int = 0,
                 cache: Path | None = None) -> Path:
     """The cache folder of one demo (it may not exist yet)."""
-    from kfcore.version import __version__
-
     w, h = (int(v) for v in size)
     base = Path(cache) if cache is not None else cache_root()
     return base / f"demo-{preset}-{w}x{h}-seed{int(seed)}-v{__version__}"
@@ -81,25 +82,20 @@ def _load(folder: Path, preset: str) -> DemoData:
 
 
 def _build(tmp: Path, final: Path, preset: str, size, seed: int, progress, workers: int) -> None:
-    from kfcore import sim
-    from kfcore.io.frame_source import open_frames
-    from kfcore.mapping.global_map import build_map
-    from kfcore.io.store import save_map
-
     def say(stage, done, total):
         if progress is not None:
             progress(stage, done, total)
 
-    study_run = sim.simulate(preset, run="study", size=size, seed=seed)
+    study_run = simulate(preset, run="study", size=size, seed=seed)
     say("rendering the study run", 0, len(study_run))
-    sim.write_run(study_run, tmp / "study", progress=progress is None)
+    write_run(study_run, tmp / "study", progress=progress is None)
     try:
-        loc_run = sim.simulate(preset, run="localize", size=size, seed=seed)
+        loc_run = simulate(preset, run="localize", size=size, seed=seed)
     except (ValueError, KeyError):
         loc_run = None
     if loc_run is not None:
         say("rendering the localize run", 0, len(loc_run))
-        sim.write_run(loc_run, tmp / "localize", progress=progress is None)
+        write_run(loc_run, tmp / "localize", progress=progress is None)
     gt = study_run.groundtruth
     origin = (float(gt["x"].iloc[0]), float(gt["y"].iloc[0]), float(gt["heading"].iloc[0]))
     source = open_frames(tmp / "study" / "frames")

@@ -4,9 +4,10 @@ The workbench jumps around a video (sliders for frames A and B, a 50-frame
 window of the stepper), so it needs ``read(i)`` rather than a stream, and
 keeps the last few frames decoded. Three kinds of source:
 
-* a folder of images or a video file, through :func:`kfcore.io.frame_source.open_frames`
-  (a simulator output folder ``DIR`` with ``DIR/frames`` and ``DIR/scene.yaml``
-  gives the camera and the ground truth too);
+* a folder of images, a video file or a simulator output folder, through
+  :func:`kfcore.io.open_input` (which also finds the camera -- ``camera.yaml``
+  or the simulator's ``scene.yaml`` beside the frames -- and the simulator's
+  ``frames.csv``, the ground truth the workbench shows);
 * a simulator run (:func:`kfcore.sim.simulate`), rendered on demand;
 * the keyframe images of a map, when its source video is not reachable.
 """
@@ -19,7 +20,10 @@ from pathlib import Path
 import threading
 from typing import Callable
 
+import cv2
 import numpy as np
+
+from kfcore.io import open_input
 
 __all__ = ["FrameStore", "SourceInfo", "open_source"]
 
@@ -27,8 +31,6 @@ __all__ = ["FrameStore", "SourceInfo", "open_source"]
 def _to_gray_uint8(image) -> np.ndarray:
     img = np.asarray(image)
     if img.ndim == 3:
-        import cv2
-
         if img.shape[2] == 4:
             img = img[..., :3]
         if img.dtype != np.uint8:
@@ -112,34 +114,6 @@ class SourceInfo:
     frames_path: Path | None = None  # the folder of images or the video file itself
 
 
-def _read_groundtruth(csv_path: Path):
-    import pandas as pd
-
-    if not csv_path.is_file():
-        return None
-    try:
-        return pd.read_csv(csv_path)
-    except Exception as exc:  # a broken ground-truth file should not stop the viewer
-        raise ValueError(f"cannot read the ground truth {csv_path}: {exc}") from None
-
-
-def _read_camera_yaml(path: Path):
-    import yaml
-
-    from kfcore.camera import Camera
-
-    try:
-        data = yaml.safe_load(path.read_text())
-    except Exception as exc:
-        raise ValueError(f"cannot read {path}: {exc}") from None
-    if isinstance(data, dict) and isinstance(data.get("camera"), dict):
-        data = data["camera"]
-    if not isinstance(data, dict):
-        raise ValueError(f"{path} has no camera description (fx, fy, cx, cy, width, height, "
-                         "ceiling_height)")
-    return Camera.from_dict(data)
-
-
 def open_source(path, *, camera=None) -> SourceInfo:
     """Open a frame folder, a video, or a simulator output folder.
 
@@ -147,7 +121,8 @@ def open_source(path, *, camera=None) -> SourceInfo:
     ----------
     path : str or Path
         ``DIR`` written by ``kf simulate`` (``DIR/frames``, ``DIR/scene.yaml``,
-        ``DIR/frames.csv``), a folder of images, or a video file.
+        ``DIR/frames.csv``), a folder of images, or a video file (see
+        :func:`kfcore.io.open_input`).
     camera : kfcore.camera.Camera, optional
         Overrides the camera found beside the frames.
 
@@ -156,31 +131,13 @@ def open_source(path, *, camera=None) -> SourceInfo:
     FileNotFoundError
         The path does not exist.
     ValueError
-        Not frames kfcore can read (the message says why).
+        Not frames kfcore can read, a bad camera file, a camera of another
+        size than the frames (the message says why).
     """
-    from kfcore.io.frame_source import open_frames
-
-    p = Path(path).expanduser()
-    if not p.exists():
-        raise FileNotFoundError(f"no such file or folder: {p}")
-    root = p
-    frames_path = p
-    if p.is_dir() and (p / "frames").is_dir():
-        frames_path = p / "frames"
-    elif p.is_dir() and p.name == "frames" and (p.parent / "scene.yaml").is_file():
-        root = p.parent
-    cam = camera
-    if cam is None and root.is_dir():
-        for name in ("scene.yaml", "camera.yaml"):
-            if (root / name).is_file():
-                cam = _read_camera_yaml(root / name)
-                break
-    gt = _read_groundtruth(root / "frames.csv") if root.is_dir() else None
-    source = open_frames(frames_path)
-    n = len(source)
-    store = FrameStore(source.read, n, label=str(frames_path))
-    return SourceInfo(frames=store, camera=cam, groundtruth=gt, path=p, label=str(p),
-                      frames_path=frames_path)
+    found = open_input(path, camera=camera)
+    store = FrameStore(found.frames.read, len(found.frames), label=str(found.frames_path))
+    return SourceInfo(frames=store, camera=found.camera, groundtruth=found.frames_table,
+                      path=found.path, label=str(found.path), frames_path=found.frames_path)
 
 
 def source_from_run(run, *, label: str = "") -> SourceInfo:

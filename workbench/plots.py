@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import holoviews as hv
 import numpy as np
+import pandas as pd
 
 import holoviews.plotting.bokeh  # noqa: F401  (registers the Bokeh backend, no notebook output)
 
@@ -271,8 +273,6 @@ def montage(images, *, columns: int = 10, rows: int | None = None, thumb_width: 
     With ``rows`` the grid is exactly ``rows x columns`` cells (empty cells
     white; extra images dropped), so the picture keeps its size as images come.
     """
-    import cv2
-
     imgs = [np.asarray(i) for i in images]
     if imgs:
         h0, w0 = imgs[0].shape[:2]
@@ -447,8 +447,6 @@ def trajectory_plot(trajectory, *, keyframe_poses=None, mosaic=None, mosaic_boun
         ``true_x, true_y, error_m`` (and ``kidnapped``: 1 on the first frame
         after a landing).
     """
-    import pandas as pd
-
     df = trajectory if isinstance(trajectory, pd.DataFrame) else pd.DataFrame(trajectory)
     layers = []
     if mosaic is not None and mosaic_bounds is not None:

@@ -17,6 +17,8 @@ import pkgutil
 import signal
 import sys
 
+from kfcore import __version__
+
 __all__ = ["main", "UserError"]
 
 
@@ -29,8 +31,6 @@ def build_parser() -> argparse.ArgumentParser:
         prog="kf",
         description="Keyframe maps of indoor spaces seen by an upward-looking camera.",
     )
-    from kfcore.version import __version__
-
     parser.add_argument("--version", action="version", version=f"kf {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):

@@ -1,60 +1,43 @@
 """``kf build VIDEO_OR_DIR --out MAP.zarr``: keyframe extraction + global map + store.
 
-Also holds the helpers the other pipeline commands share: where the frames
-of an input are, where its camera comes from (``--camera camera.yaml``, the
-simulator's ``scene.yaml`` or flags), and the parsing of a pose.
+Also holds the helpers the other pipeline commands share: opening the input
+with its camera (:func:`open_command_input`: :func:`kfcore.io.open_input`,
+then ``--camera camera.yaml`` and the camera flags), and the parsing of a pose.
 
 A simulator output folder (``kf simulate ... --out DIR``) can be given as
 ``DIR``: its ``frames/`` are used, its ``scene.yaml`` gives the camera, and
 the first pose of its ``frames.csv`` anchors the map (so the map is in the
-scene's metres), unless ``--camera`` / ``--origin`` say otherwise.
+scene's metres), unless ``--camera`` / ``--origin`` say otherwise. A
+``camera.yaml`` beside the frames is used before a ``scene.yaml``.
 """
 
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
+import dataclasses
 import math
-from pathlib import Path
 import shlex
 import sys
 
 import numpy as np
 
+from kfcore import Camera
 from kfcore.cli import UserError
+from kfcore.io import Input, open_input, save_map
+from kfcore.mapping import build_map
+from kfcore.matching import MatchParams, check_frame_matches_camera
 
-CAMERA_FLAGS = ("fx", "fy", "cx", "cy", "width", "height", "ceiling_height")
+__all__ = ["register", "run", "add_camera_arguments", "camera_flags", "open_command_input", "parse_pose",
+           "first_pose_of_frames_table", "match_params_from_args"]
 
-
-@dataclass
-class InputFrames:
-    """Where the frames of a command-line input are, and what lies beside them."""
-
-    frames: Path              # video file or image folder
-    scene_yaml: Path | None   # a simulator scene.yaml beside (camera block)
-    frames_csv: Path | None   # a simulator frames.csv beside (timestamps, ground truth)
-    groundtruth: Path | None  # groundtruth.tum beside
-
-
-def resolve_input(path) -> InputFrames:
-    """The frames of ``path`` (a video, an image folder or a simulator output folder)."""
-    p = Path(path)
-    if not p.exists():
-        raise FileNotFoundError(f"{p}: no such video file or image folder")
-    if p.is_dir() and (p / "frames").is_dir():
-        base, frames = p, p / "frames"      # a `kf simulate` output folder
-    else:
-        base, frames = p.parent, p          # a video, or the frames folder itself
-
-    def beside(name):
-        return base / name if (base / name).is_file() else None
-
-    return InputFrames(frames=frames, scene_yaml=beside("scene.yaml"),
-                       frames_csv=beside("frames.csv"), groundtruth=beside("groundtruth.tum"))
+#: The camera flags (``--fx`` ... ``--ceiling-height``): the fields of a camera.
+CAMERA_FLAGS = tuple(field.name for field in dataclasses.fields(Camera))
 
 
 def add_camera_arguments(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group("camera (a YAML file, the simulator's scene.yaml, or flags)")
+    g = parser.add_argument_group(
+        "camera (a YAML file, else a camera.yaml or the simulator's scene.yaml beside the "
+        "frames; the flags complete or change it, or alone describe it)")
     g.add_argument("--camera", metavar="CAMERA.yaml",
                    help="YAML with fx, fy, cx, cy, width, height, ceiling_height (metres above "
                         "the camera), at the top level or under 'camera:' (a simulator "
@@ -71,53 +54,14 @@ def add_camera_arguments(parser: argparse.ArgumentParser) -> None:
                    help="horizontal field of view, degrees (instead of fx, fy, cx, cy)")
 
 
-def _camera_dict_from_yaml(path: Path) -> dict:
-    import yaml
-
-    if not path.exists():
-        raise FileNotFoundError(f"camera file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path} is not a readable YAML file ({exc})") from None
-    if isinstance(data, dict) and isinstance(data.get("camera"), dict):
-        data = data["camera"]
-    if not isinstance(data, dict):
-        raise UserError(f"{path} does not describe a camera (expected a mapping with "
-                        f"{', '.join(CAMERA_FLAGS)})")
-    return dict(data)
-
-
-def resolve_camera(args, *, inputs: InputFrames | None = None, frame_size=None,
-                   required: bool = True):
-    """The camera of a command: ``--camera`` file, else a scene.yaml beside the input, + flags.
-
-    Returns ``(camera or None, description of where it came from)``.
-    """
-    from kfcore.camera import Camera
-
-    data, where = {}, None
-    if getattr(args, "camera", None):
-        path = Path(args.camera)
-        data, where = _camera_dict_from_yaml(path), str(path)
-    elif inputs is not None and inputs.scene_yaml is not None:
-        try:
-            data, where = _camera_dict_from_yaml(inputs.scene_yaml), str(inputs.scene_yaml)
-        except UserError:
-            data, where = {}, None
-        if not all(k in data for k in ("fx", "fy", "cx", "cy")):
-            data, where = {}, None
+def camera_flags(args) -> dict:
+    """The camera fields given as flags (``--fx`` ... ``--ceiling-height``; not ``--fov``)."""
     flags = {k: getattr(args, k, None) for k in CAMERA_FLAGS}
-    flags = {k: v for k, v in flags.items() if v is not None}
-    fov = getattr(args, "fov", None)
-    if flags or fov is not None:
-        where = f"{where} + flags" if where else "flags"
-    data.update(flags)
-    if not data and fov is None:
-        if not required:
-            return None, None
-        raise UserError("no camera: give --camera camera.yaml (fx, fy, cx, cy, width, height, "
-                        "ceiling_height), or the flags --fov/--fx.. --ceiling-height")
+    return {k: v for k, v in flags.items() if v is not None}
+
+
+def _camera_from_fields(data: dict, fov, frame_size, where: str) -> Camera:
+    """A camera from field values (+ ``--fov``), the frames' size filling a missing width/height."""
     if fov is not None:
         w = int(data.get("width") or (frame_size[0] if frame_size else 0))
         h = int(data.get("height") or (frame_size[1] if frame_size else 0))
@@ -126,8 +70,7 @@ def resolve_camera(args, *, inputs: InputFrames | None = None, frame_size=None,
         if "ceiling_height" not in data:
             raise UserError(f"the camera ({where}) is missing ceiling_height: the ceiling height "
                             "above the camera in metres (--ceiling-height)")
-        cam = Camera.from_fov(w, h, fov_deg=float(fov), ceiling_height=float(data["ceiling_height"]))
-        return cam, where
+        return Camera.from_fov(w, h, fov_deg=float(fov), ceiling_height=float(data["ceiling_height"]))
     if frame_size is not None:
         data.setdefault("width", frame_size[0])
         data.setdefault("height", frame_size[1])
@@ -138,9 +81,57 @@ def resolve_camera(args, *, inputs: InputFrames | None = None, frame_size=None,
                 "--ceiling-height)" if "ceiling_height" in missing else "")
         raise UserError(f"the camera ({where}) is missing {what}{hint}")
     try:
-        return Camera.from_dict(data), where
+        return Camera.from_dict(data)
     except (TypeError, ValueError) as exc:
         raise UserError(f"bad camera ({where}): {exc}") from None
+
+
+def open_command_input(args, *, camera_required: bool = True) -> Input:
+    """Open ``args.input`` (:func:`kfcore.io.open_input`) with the camera the command line says.
+
+    The camera is ``--camera FILE`` (its values completed or changed by the
+    camera flags), else the camera beside the frames (``camera.yaml``, else
+    the simulator's ``scene.yaml``; changed by the flags), else the flags
+    alone (``--fov`` or ``--fx`` ...; the frames' size when ``--width`` /
+    ``--height`` are not given). ``Input.camera_source`` says which.
+
+    Raises
+    ------
+    UserError
+        No camera (when ``camera_required``), or flags that do not make one.
+    FileNotFoundError, ValueError
+        From :func:`kfcore.io.open_input`: one line naming the path and the problem.
+    """
+    flags = camera_flags(args)
+    fov = getattr(args, "fov", None)
+    camera_file = getattr(args, "camera", None)
+    if camera_file and (flags or fov is not None):
+        where = f"{camera_file} + flags"
+        try:
+            camera = Camera.from_yaml(camera_file, overrides=flags)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
+        if fov is not None:
+            camera = _camera_from_fields(camera.to_dict(), fov, None, where)
+        found = dataclasses.replace(open_input(args.input, camera=camera), camera_source=where)
+    else:
+        found = open_input(args.input, camera=camera_file)
+        if flags or fov is not None:
+            data = {**(found.camera.to_dict() if found.camera else {}), **flags}
+            where = f"{found.camera_source} + flags" if found.camera else "flags"
+            camera = _camera_from_fields(data, fov, found.frame_size, where)
+            first = found.frames.read(0)
+            found.frames.close()
+            try:
+                check_frame_matches_camera(first, camera, name=f"frame 0 of {found.frames_path}")
+            except ValueError as exc:
+                raise UserError(f"{exc}; camera from {where}") from None
+            found = dataclasses.replace(found, camera=camera, camera_source=where)
+    if camera_required and found.camera is None:
+        raise UserError("no camera: give --camera camera.yaml (fx, fy, cx, cy, width, height, "
+                        "ceiling_height), put a camera.yaml beside the frames, or use the flags "
+                        "--fov/--fx.. --ceiling-height")
+    return found
 
 
 def parse_pose(text: str, *, what: str = "--origin") -> np.ndarray:
@@ -154,18 +145,18 @@ def parse_pose(text: str, *, what: str = "--origin") -> np.ndarray:
     return np.array(vals)
 
 
-def first_pose_of_frames_csv(path: Path) -> np.ndarray | None:
-    import pandas as pd
-
+def first_pose_of_frames_table(table) -> np.ndarray | None:
+    """``(x, y, heading)`` of the first row of a simulator ``frames.csv`` table, or ``None``."""
+    if table is None or len(table) == 0 or not {"x", "y", "heading"} <= set(table.columns):
+        return None
     try:
-        df = pd.read_csv(path, nrows=1)
-        return np.array([float(df["x"][0]), float(df["y"][0]), float(df["heading"][0])])
-    except Exception:
+        return np.array([float(table["x"].iloc[0]), float(table["y"].iloc[0]),
+                         float(table["heading"].iloc[0])])
+    except (TypeError, ValueError):
         return None
 
 
 def match_params_from_args(args):
-    from kfcore.matching.params import MatchParams
 
     changes = {}
     if getattr(args, "features", None):
@@ -173,12 +164,6 @@ def match_params_from_args(args):
     if getattr(args, "n_features", None):
         changes["n_features"] = args.n_features
     return MatchParams(**changes)
-
-
-def open_input_frames(inputs: InputFrames):
-    from kfcore.io.frame_source import open_frames
-
-    return open_frames(inputs.frames)
 
 
 # ----------------------------------------------------------------------------- command
@@ -219,30 +204,24 @@ def _command_line(args) -> str:
 
 
 def run(args) -> int:
-    from kfcore.mapping.global_map import build_map
-    from kfcore.io.store import save_map
 
-    inputs = resolve_input(args.input)
-    source = open_input_frames(inputs)
-    camera, where = resolve_camera(args, inputs=inputs, frame_size=source.frame_size)
-    if source.frame_size != (camera.width, camera.height):
-        raise UserError(f"the frames of {inputs.frames} are {source.frame_size[0]}x"
-                        f"{source.frame_size[1]} but the camera ({where}) is "
-                        f"{camera.width}x{camera.height}")
+    found = open_command_input(args)
+    source, camera, where = found.frames, found.camera, found.camera_source
+    first_pose = first_pose_of_frames_table(found.frames_table)
     if args.origin:
         origin, origin_from = parse_pose(args.origin), "--origin"
-    elif inputs.frames_csv is not None and first_pose_of_frames_csv(inputs.frames_csv) is not None:
-        origin, origin_from = first_pose_of_frames_csv(inputs.frames_csv), str(inputs.frames_csv)
+    elif first_pose is not None:
+        origin, origin_from = first_pose, str(found.frames_table_path)
     else:
         origin, origin_from = np.zeros(3), "default"
     params = match_params_from_args(args)
     progress = not args.no_progress
-    print(f"kf build: {inputs.frames} ({len(source) if source.n_frames else '?'} frames), "
+    print(f"kf build: {found.frames_path} ({len(source) if source.n_frames else '?'} frames), "
           f"camera from {where}, origin {origin.round(3).tolist()} ({origin_from})",
           file=sys.stderr)
     kmap = build_map(source, camera, params, window=args.window, ratio=args.ratio,
                      workers=args.workers, origin=origin, tqdm_bar=progress,
-                     source_path=inputs.frames,
+                     source_path=found.frames_path,
                      command=_command_line(args))
     save_map(kmap, args.out, overwrite=True, progress=progress)
     n = int(kmap.provenance.get("frames_read", 0))

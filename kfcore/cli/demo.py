@@ -18,15 +18,26 @@ Output folder::
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
+import socket
 import sys
 import time
 
 import numpy as np
 
-from kfcore.cli import UserError
-from kfcore.cli.localize import add_localizer_arguments, localizer_options
+from kfcore import sim
+from kfcore.cli import UserError, serve
+from kfcore.cli.localize import add_localizer_arguments, localizer_settings
+from kfcore.cli.mosaic import write_mosaic_png
+from kfcore.evaluation import (MethodResult, comparison_text, evaluate, read_frames_csv, region_lookup,
+                               write_report)
+from kfcore.io import Trajectory, open_input, read_tum, save_map
+from kfcore.mapping import (FeatureOnlyLocalizer, Localizer, build_map, every_k_map, frame_coverage,
+                            localize_frames, make_mosaic, shortlist_recall)
+
+__all__ = ["register", "run"]
 
 
 def register(subparsers) -> None:
@@ -55,26 +66,9 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _timestamps(frames_csv: Path):
-    import pandas as pd
-
-    df = pd.read_csv(frames_csv)
-    return dict(zip(df["index"].astype(int).tolist(), df["timestamp"].astype(float).tolist()))
-
-
 def run(args) -> int:
-    from kfcore import sim
-    from kfcore.mapping.baselines import FeatureOnlyLocalizer, every_k_map
-    from kfcore.evaluation.evaluate import read_frames_csv, read_tum, region_lookup, evaluate
-    from kfcore.io.frame_source import open_frames
-    from kfcore.mapping.global_map import build_map, frame_coverage, make_mosaic
-    from kfcore.mapping.localize import Localizer, localize_frames, shortlist_recall
-    from kfcore.evaluation.report import MethodResult, comparison_text, write_report
-    from kfcore.io.store import save_map
-    from kfcore.cli.mosaic import write_mosaic_png
-
     preset = "tiny" if args.quick else args.preset
-    options = localizer_options(args)
+    settings = localizer_settings(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} exists and is not a folder")
@@ -95,9 +89,10 @@ def run(args) -> int:
     gt_study = study.groundtruth
     origin = gt_study[["x", "y", "heading"]].to_numpy(float)[0]
     t0 = time.perf_counter()
-    source = open_frames(out / "study" / "frames")
+    study_input = open_input(out / "study", camera=camera)
+    source = study_input.frames
     kmap = build_map(source, camera, window=50, ratio=0.5, workers=args.workers, origin=origin,
-                     tqdm_bar=progress, source_path=out / "study" / "frames",
+                     tqdm_bar=progress, source_path=study_input.frames_path,
                      command=f"kf demo --preset {preset}")
     timings["build_s"] = time.perf_counter() - t0
     save_map(kmap, out / "map.zarr", overwrite=True, progress=False)
@@ -113,22 +108,20 @@ def run(args) -> int:
         f"keyframe pose error max {kf_err.max():.3f} m")
 
     # -- localization: the method and the baselines ------------------------------------
-    frames_csv = out / "localize" / "frames.csv"
-    stamps = _timestamps(frames_csv)
-    gt = read_tum(out / "localize" / "groundtruth.tum")
-    frames_table = read_frames_csv(frames_csv)
+    loc_input = open_input(out / "localize", camera=camera)
+    stamps = loc_input.timestamps()
+    gt = read_tum(loc_input.groundtruth_path)
+    frames_table = read_frames_csv(loc_input.frames_table_path)
     region_of = region_lookup(scene)
     if args.every < 1:
         raise UserError(f"--every must be >= 1, got {args.every}")
     if args.every > 1:
-        from kfcore.evaluation.evaluate import Trajectory
-
         keep = np.arange(len(gt)) % args.every == 0
         gt = Trajectory(timestamps=gt.timestamps[keep], poses=gt.poses[keep])
         frames_table = frames_table[np.arange(len(frames_table)) % args.every == 0]
 
     def loc_frames():
-        src = open_frames(out / "localize" / "frames")
+        src = loc_input.frames
         if args.every == 1:
             return src
         return [(i, img) for n, (i, img) in enumerate(src) if n % args.every == 0]
@@ -145,18 +138,18 @@ def run(args) -> int:
         say(f"{name}: {len(res) / dt:.1f} frames/s")
         return MethodResult(name=name, run=res, evaluation=ev, n_keyframes=n_kf, note=note), res
 
-    loc = Localizer(kmap, **options)
+    loc = Localizer(kmap, settings=settings)
     method, res = run_method("method (content similarity)", loc, "traj.tum", len(kmap))
     res.to_frame().to_csv(out / "per-frame.csv", index=False, float_format="%.6f")
     results = [method]
     if args.baselines:
         t = time.perf_counter()
-        kmap_k = every_k_map(open_frames(out / "study" / "frames"), camera,
+        kmap_k = every_k_map(study_input.frames, camera,
                              n_keyframes=len(kmap), n_frames=n_study, origin=origin)
         timings["build_every_k_s"] = time.perf_counter() - t
         k = kmap_k.params["baseline"]["k"]
         r_a, _ = run_method(f"(a) every {k} frames", Localizer(kmap_k,
-                            **options), "traj_every_k.tum", len(kmap_k),
+                            settings=settings), "traj_every_k.tum", len(kmap_k),
                             note=f"{len(kmap_k)} keyframes every {k} frames, "
                                  f"{kmap_k.n_segments} segment(s)")
         r_b, _ = run_method("(b) ORB inliers (RANSAC)", FeatureOnlyLocalizer(kmap),
@@ -218,11 +211,6 @@ def run(args) -> int:
 
 def _serve(map_path: Path, port: int) -> int:
     """Serve the workbench on the demo map (the last step of the main job)."""
-    import argparse
-    import socket
-
-    from kfcore.cli import serve
-
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
         try:
             probe.bind(("127.0.0.1", port))
@@ -234,6 +222,4 @@ def _serve(map_path: Path, port: int) -> int:
 
 
 def _empty_trajectory():
-    from kfcore.evaluation.evaluate import Trajectory
-
     return Trajectory(timestamps=np.zeros(0), poses=np.zeros((0, 3)))

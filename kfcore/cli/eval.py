@@ -3,7 +3,9 @@
 Position RMSE overall and per region, share of frames localized (always next
 to the error), wrong-room frames (with the scene's polygons) and kidnap
 recovery (with the simulator's ``frames.csv``). A ``frames.csv`` /
-``scene.yaml`` lying beside ``groundtruth.tum`` is used when not given.
+``scene.yaml`` lying beside ``groundtruth.tum`` is used when not given
+(:func:`kfcore.io.find_companion_files`, the companion-file lookup of
+:func:`kfcore.io.open_input`).
 """
 
 from __future__ import annotations
@@ -13,6 +15,11 @@ from pathlib import Path
 import sys
 
 from kfcore.cli import UserError
+from kfcore.evaluation import evaluate_files
+from kfcore.io import find_companion_files
+from kfcore.sim import load_scene
+
+__all__ = ["register", "run"]
 
 
 def register(subparsers) -> None:
@@ -38,23 +45,15 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from kfcore.evaluation.evaluate import evaluate_files
-
-    gt = Path(args.groundtruth)
-    frames = args.frames
-    if frames is None and (gt.parent / "frames.csv").is_file():
-        frames = gt.parent / "frames.csv"
-    scene_path = args.scene
-    if scene_path is None and (gt.parent / "scene.yaml").is_file():
-        scene_path = gt.parent / "scene.yaml"
+    beside = find_companion_files(Path(args.groundtruth).parent)
+    frames = args.frames if args.frames is not None else beside.frames_csv
+    scene_path = args.scene if args.scene is not None else beside.scene_yaml
     scene = None
     if scene_path is not None:
-        from kfcore import sim
-
         if not Path(scene_path).is_file():
             raise FileNotFoundError(f"scene file not found: {scene_path}")
         try:
-            scene = sim.load_scene(Path(scene_path))
+            scene = load_scene(Path(scene_path))
         except ValueError as exc:
             raise UserError(f"cannot read the scene {scene_path}: {exc}") from None
     ev = evaluate_files(args.estimate, args.groundtruth, frames_path=frames, scene=scene,

@@ -5,6 +5,9 @@ from __future__ import annotations
 import json
 
 from kfcore.cli import UserError
+from kfcore.io import StoreError, read_store_info
+
+__all__ = ["register", "format_info", "run"]
 
 
 def register(subparsers) -> None:
@@ -34,7 +37,7 @@ def _stats(stats: dict | None, unit: str = "") -> str:
 
 
 def format_info(info: dict) -> str:
-    """The human-readable text ``kf info`` prints for :func:`kfcore.io.store.read_store_info`."""
+    """The human-readable text ``kf info`` prints for :func:`kfcore.io.read_store_info`."""
     cam = info["camera"]
     lines = [
         f"map            {info['path']}",
@@ -64,8 +67,6 @@ def format_info(info: dict) -> str:
 
 
 def run(args) -> int:
-    from kfcore.io.store import StoreError, read_store_info
-
     try:
         info = read_store_info(args.map)
     except StoreError as exc:

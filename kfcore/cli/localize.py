@@ -3,19 +3,21 @@
 Every frame is localized on its own (no state from earlier frames). Frames
 below the similarity threshold are "not localized": left out of the TUM file,
 listed in the CSV with the reason. The frames must come from the map's camera:
-a ``--camera`` (or the simulator's ``scene.yaml`` beside the frames) that
-differs from the camera stored in the map is refused.
+a ``--camera`` (or a ``camera.yaml`` or the simulator's ``scene.yaml`` beside
+the frames) that differs from the camera stored in the map is refused.
 """
 
 from __future__ import annotations
 
 import argparse
 
-
-import numpy as np
-
 from kfcore.cli import UserError
-from kfcore.cli.build import add_camera_arguments, resolve_camera, resolve_input
+from kfcore.cli.build import add_camera_arguments, open_command_input
+from kfcore.io import frame_timestamps, load_map, read_frames_table
+from kfcore.mapping import DEFAULT_MIN_SIMILARITY, Localizer, LocalizerParams, localize_frames
+
+__all__ = ["register", "run", "cameras_differ", "timestamps_for", "add_localizer_arguments",
+           "localizer_settings"]
 
 #: Relative tolerance when comparing the frames' camera with the map's.
 CAMERA_RTOL = 1e-3
@@ -31,26 +33,24 @@ def cameras_differ(a, b) -> list[str]:
     return out
 
 
-def timestamps_for(inputs, args, n_hint=None):
-    """``(mapping index -> seconds, description)`` for the frames of an input."""
-    import pandas as pd
+def timestamps_for(found, args):
+    """``(mapping index -> seconds, description)`` for the frames of an input.
 
-    path = getattr(args, "frames", None) or inputs.frames_csv
+    From ``--frames frames.csv``, else the ``frames.csv`` beside the frames
+    (``found`` is the :class:`kfcore.io.Input`), else ``index / --fps``.
+    """
+    path = getattr(args, "frames", None)
     if path is not None:
-        try:
-            df = pd.read_csv(path)
-        except Exception as exc:
-            raise UserError(f"cannot read the frames table {path} ({exc})") from None
-        if "timestamp" not in df.columns:
-            raise UserError(f"{path} has no 'timestamp' column")
-        idx = df["index"].to_numpy(int) if "index" in df.columns else np.arange(len(df))
-        return dict(zip(idx.tolist(), df["timestamp"].to_numpy(float).tolist())), str(path)
+        return frame_timestamps(read_frames_table(path)), str(path)
+    stamps = found.timestamps()
+    if stamps is not None:
+        return stamps, str(found.frames_table_path)
     fps = float(args.fps)
     return (lambda i: i / fps), f"frame index / {fps:g} fps"
 
 
 def add_localizer_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--shortlist`` and ``--max-searches`` (see :class:`kfcore.mapping.localize.Localizer`)."""
+    """``--shortlist`` and ``--max-searches`` (see :class:`kfcore.mapping.LocalizerParams`)."""
     parser.add_argument("--shortlist", type=int, default=8,
                         help="keyframes compared per frame, chosen by ORB descriptor votes "
                              "(default 8; 0 = compare every keyframe in full)")
@@ -60,13 +60,20 @@ def add_localizer_arguments(parser: argparse.ArgumentParser) -> None:
                              "best S of the shortlist)")
 
 
-def localizer_options(args) -> dict:
-    """The :class:`kfcore.mapping.localize.Localizer` keywords of :func:`add_localizer_arguments`."""
+def localizer_settings(args) -> LocalizerParams:
+    """The :class:`kfcore.mapping.LocalizerParams` of the flags.
+
+    Those of :func:`add_localizer_arguments`, and ``--min-similarity`` when the
+    command has it (default :data:`kfcore.mapping.DEFAULT_MIN_SIMILARITY`).
+    """
     if args.shortlist < 0:
         raise UserError(f"--shortlist must be >= 0, got {args.shortlist}")
     if args.max_searches < 0:
         raise UserError(f"--max-searches must be >= 0, got {args.max_searches}")
-    return {"shortlist": args.shortlist or None, "max_searches": args.max_searches or None}
+    min_similarity = getattr(args, "min_similarity", None)
+    return LocalizerParams(
+        min_similarity=DEFAULT_MIN_SIMILARITY if min_similarity is None else min_similarity,
+        shortlist=args.shortlist or None, max_searches=args.max_searches or None)
 
 
 def register(subparsers) -> None:
@@ -83,7 +90,7 @@ def register(subparsers) -> None:
     add_camera_arguments(p)
     p.add_argument("--min-similarity", dest="min_similarity", type=float, default=None,
                    help="S below which a frame is not localized (default: "
-                        "kfcore.mapping.localize.DEFAULT_MIN_SIMILARITY = 10)")
+                        "kfcore.mapping.DEFAULT_MIN_SIMILARITY = 10)")
     add_localizer_arguments(p)
     p.add_argument("--workers", type=int, default=1, help="processes")
     p.add_argument("--frames", metavar="frames.csv",
@@ -95,28 +102,20 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from kfcore.mapping.localize import DEFAULT_MIN_SIMILARITY, Localizer, localize_frames
-    from kfcore.io.store import load_map
-    from kfcore.cli.build import open_input_frames
 
     kmap = load_map(args.map)
-    inputs = resolve_input(args.input)
-    source = open_input_frames(inputs)
-    cam, where = resolve_camera(args, inputs=inputs, frame_size=source.frame_size,
-                                required=False)
+    found = open_command_input(args, camera_required=False)
+    source, cam, where = found.frames, found.camera, found.camera_source
     if cam is not None:
         diff = cameras_differ(kmap.camera, cam)
         if diff:
             raise UserError(f"the frames' camera ({where}) is not the camera the map "
                             f"{args.map} was built with: {'; '.join(diff)}")
-    if source.frame_size != (kmap.camera.width, kmap.camera.height):
-        raise UserError(f"the frames of {inputs.frames} are {source.frame_size[0]}x"
-                        f"{source.frame_size[1]} but the map {args.map} was built with a "
-                        f"{kmap.camera.width}x{kmap.camera.height} camera")
-    options = localizer_options(args)
-    stamps, stamps_from = timestamps_for(inputs, args)
-    loc = Localizer(kmap, min_similarity=DEFAULT_MIN_SIMILARITY if args.min_similarity is None
-                    else args.min_similarity, **options)
+    kmap.camera.check_frame_size(*source.frame_size, name=f"the frames of {found.frames_path}",
+                                 whose=f"the camera of the map {args.map}")
+    settings = localizer_settings(args)
+    stamps, stamps_from = timestamps_for(found, args)
+    loc = Localizer(kmap, settings=settings)
     run_ = localize_frames(loc, source, timestamps=stamps, workers=args.workers,
                            tqdm_bar=not args.no_progress)
     run_.write_tum(args.out)

@@ -1,8 +1,9 @@
 """``kf match A B`` (one pair, every stage) and ``kf pairs DIR`` (the similarity table).
 
 Camera: ``--camera cam.yaml`` (keys fx, fy, cx, cy, width, height,
-ceiling_height, as :meth:`kfcore.Camera.to_dict` writes them); otherwise a
-``camera.yaml`` beside the images; otherwise, for the real
+ceiling_height, as :meth:`kfcore.Camera.to_dict` writes them; read by
+:meth:`kfcore.Camera.from_yaml`); otherwise a ``camera.yaml`` beside the
+images; otherwise, for the real
 ``ceiling_pairs`` folder, its README camera
 (:func:`kfcore.io.realdata.ceiling_pairs_camera`); otherwise a 100-degree
 field-of-view camera under a 2.5 m ceiling, with a note that metres are then
@@ -19,41 +20,22 @@ from pathlib import Path
 import sys
 
 import numpy as np
+from tqdm import tqdm
 
-from kfcore.camera import Camera
+from kfcore import Camera
 from kfcore.cli import UserError
+from kfcore.io import CEILING_FRAMES, ceiling_pairs_camera, find_companion_files
+from kfcore.matching import (MatchParams, check_frame_matches_camera, compute_features, match,
+                             read_frame)
 
-__all__ = ["register", "load_camera", "resolve_camera", "list_images", "write_report",
-           "IMAGE_SUFFIXES"]
+__all__ = ["register", "resolve_camera", "list_images", "write_report", "IMAGE_SUFFIXES"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
 
 # --------------------------------------------------------------------------- camera
 
-def load_camera(path) -> Camera:
-    """Read a camera YAML file (the keys of :meth:`Camera.to_dict`)."""
-    import yaml
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"camera file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path} is not valid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path} must hold a mapping with fx, fy, cx, cy, width, height, "
-                         "ceiling_height")
-    try:
-        return Camera.from_dict(data)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{path}: {exc}") from None
-
-
 def _is_ceiling_pairs_folder(folder: Path) -> bool:
-    from kfcore.io.realdata import CEILING_FRAMES
-
     return folder.name == "ceiling_pairs" or all(
         (folder / f"{n}.png").is_file() for n in CEILING_FRAMES)
 
@@ -62,13 +44,11 @@ def resolve_camera(camera_path, image_path: Path, shape) -> tuple[Camera, str]:
     """The camera to use for images in ``image_path``'s folder, and where it came from."""
     h, w = shape[:2]
     if camera_path is not None:
-        return load_camera(camera_path), str(camera_path)
-    beside = image_path.parent / "camera.yaml"
-    if beside.is_file():
-        return load_camera(beside), str(beside)
+        return Camera.from_yaml(camera_path), str(camera_path)
+    beside = find_companion_files(image_path.parent).camera_yaml
+    if beside is not None:
+        return Camera.from_yaml(beside), str(beside)
     if _is_ceiling_pairs_folder(image_path.parent):
-        from kfcore.io.realdata import ceiling_pairs_camera
-
         cam = ceiling_pairs_camera()
         if (cam.width, cam.height) != (w, h):
             cam = cam.scaled(w, h)
@@ -78,8 +58,6 @@ def resolve_camera(camera_path, image_path: Path, shape) -> tuple[Camera, str]:
 
 
 def _params(args):
-    from kfcore.matching.params import MatchParams
-
     changes = {}
     if args.features is not None:
         changes["feature_type"] = args.features
@@ -106,7 +84,8 @@ def _fmt(value, spec=".2f"):
         format(value, spec)
 
 
-def _print_result(res, name_a, name_b, camera_source, out=sys.stdout):
+def _print_result(res, name_a, name_b, camera_source, out=None):
+    out = sys.stdout if out is None else out  # the stream of the moment, not of the import
     print(f"A: {name_a}\nB: {name_b}\ncamera: {camera_source}", file=out)
     w = res.working_camera
     print(f"working image: {w.width} x {w.height}", file=out)
@@ -135,10 +114,11 @@ def _print_result(res, name_a, name_b, camera_source, out=sys.stdout):
 
 def write_report(res, path) -> Path:
     """Write a PNG figure of the stages of a :class:`MatchResult` (atomically)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
+    # matplotlib takes half a second to import and only --report needs it: imported here so
+    # that every other `kf` command (all command modules load at start) does not pay for it.
+    # A bare Figure renders a PNG with the Agg canvas whatever the pyplot backend is.
+    from matplotlib.figure import Figure  # lazy: see above
+    from matplotlib.patches import Rectangle  # lazy: see above
 
     path = Path(path)
     if path.suffix.lower() != ".png":
@@ -170,8 +150,6 @@ def write_report(res, path) -> Path:
         b = res.blocks
         colours = {"matched": "lime", "mismatched": "red"}
         m, n = b.block_shape
-        from matplotlib.patches import Rectangle
-
         for k in np.flatnonzero(b.status != "excluded"):
             r, c = b.origins[k] + b.displacement[k]
             axes[3].add_patch(Rectangle((c - 0.5, r - 0.5), n, m, fill=False, lw=0.6,
@@ -202,9 +180,6 @@ def write_report(res, path) -> Path:
 
 
 def _run_match(args) -> int:
-    from kfcore.matching.images import read_frame
-    from kfcore.matching.match import match
-
     params = _params(args)
     pa, pb = Path(args.image_a), Path(args.image_b)
     fa, fb = read_frame(pa), read_frame(pb)
@@ -234,12 +209,6 @@ def list_images(folder) -> list[Path]:
 
 
 def _run_pairs(args) -> int:
-    from tqdm import tqdm
-
-    from kfcore.matching.features import compute_features
-    from kfcore.matching.images import read_frame
-    from kfcore.matching.match import match
-
     paths = list_images(args.folder)
     if len(paths) < 2:
         raise UserError(f"{args.folder} holds {len(paths)} image(s); need at least 2")
@@ -249,9 +218,10 @@ def _run_pairs(args) -> int:
     features = {}
     for p in tqdm(paths, desc="features", unit="frame", disable=args.quiet, file=sys.stderr):
         frame = read_frame(p)
-        if frame.shape[:2] != (camera.height, camera.width):
-            raise UserError(f"{p.name} is {frame.shape[1]} x {frame.shape[0]} pixels but the "
-                            f"camera ({source}) is {camera.width} x {camera.height}")
+        try:
+            check_frame_matches_camera(frame, camera, name=p.name)
+        except ValueError as exc:
+            raise UserError(f"{exc}; camera from {source}") from None
         features[p] = compute_features(frame, params, name=p.name)
     rows = []
     pairs = list(itertools.combinations(paths, 2))

@@ -14,6 +14,10 @@ import cv2
 import numpy as np
 
 from kfcore.cli import UserError
+from kfcore.io import load_map
+from kfcore.mapping import make_mosaic
+
+__all__ = ["register", "run", "draw_poses", "write_mosaic_png"]
 
 
 def draw_poses(mosaic, poses, *, color=(0, 0, 255)) -> np.ndarray:
@@ -62,8 +66,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from kfcore.mapping.global_map import make_mosaic
-    from kfcore.io.store import load_map
 
     if not str(args.out).lower().endswith(".png"):
         raise UserError(f"--out must be a .png file, got {args.out}")

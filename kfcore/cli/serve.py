@@ -12,6 +12,7 @@ from pathlib import Path
 import socket
 
 from kfcore.cli import UserError
+from kfcore.io import load_map
 
 __all__ = ["register", "run"]
 
@@ -46,8 +47,6 @@ def run(args) -> int:
         path = Path(args.map).expanduser()
         if not path.exists():
             raise UserError(f"{path}: no such map store")
-        from kfcore.io.store import load_map
-
         load_map(path)  # a bad store is a one-line error here, before any server starts
         map_path = str(path.resolve())
     else:
@@ -61,10 +60,12 @@ def run(args) -> int:
     except OSError as exc:
         raise UserError(f"cannot listen on {args.address}:{port}: {exc.strerror or exc}") from None
 
-    import panel as pn
+    # lazy: the workbench (Panel, Bokeh, HoloViews: seconds to import) is needed only by this
+    # command, and kfcore itself never imports a GUI library
+    import panel as pn  # lazy: see above
 
-    from workbench.app import build_app
-    from workbench.demo_data import ensure_demo
+    from workbench.app import build_app  # lazy: see above
+    from workbench.demo_data import ensure_demo  # lazy: see above
 
     if map_path is None:
         print("kf serve: preparing the built-in demo (first use renders and builds it)...",

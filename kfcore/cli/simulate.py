@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from kfcore.cli import UserError
+from kfcore.sim import Nuisances, list_presets, load_scene, simulate, write_run
 
 __all__ = ["register", "run_command"]
 
@@ -34,12 +35,10 @@ def register(subparsers) -> None:
 
 
 def run_command(args: argparse.Namespace) -> int:
-    from kfcore import sim
-
     if args.list:
-        for name in sim.list_presets():
-            scene = sim.load_scene(name)
-            runs = ", ".join(f"{r} ({len(sim.simulate(scene, r))} frames)" for r in scene.runs)
+        for name in list_presets():
+            scene = load_scene(name)
+            runs = ", ".join(f"{r} ({len(simulate(scene, r))} frames)" for r in scene.runs)
             print(f"{name:12s} {scene.description or scene.name}  runs: {runs}")
         return 0
     if not args.scene:
@@ -48,10 +47,10 @@ def run_command(args: argparse.Namespace) -> int:
         raise UserError("--out DIR is required")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
-    scene = sim.load_scene(args.scene)
-    run = sim.simulate(scene, args.run, size=args.size, seed=args.seed, color=args.color,
-                       nuisances=sim.Nuisances() if args.clean else None)
-    out = sim.write_run(run, args.out, video=args.video, progress=not args.quiet,
-                        overwrite=args.overwrite)
+    scene = load_scene(args.scene)
+    run = simulate(scene, args.run, size=args.size, seed=args.seed, color=args.color,
+                   nuisances=Nuisances() if args.clean else None)
+    out = write_run(run, args.out, video=args.video, progress=not args.quiet,
+                    overwrite=args.overwrite)
     print(f"wrote {len(run)} frames of {scene.name}/{args.run} ({run.size[0]}x{run.size[1]}) to {out}")
     return 0

@@ -1,16 +1,17 @@
-"""Evaluation against ground truth (TUM trajectories, RMSE per region, kidnaps) and the HTML report."""
+"""Evaluation against ground truth (association by timestamp, RMSE per region, share localized, wrong-room frames, kidnap recovery) and the HTML report with its figures.
+
+Layer: the top of the engine (above mapping and io); the CLI and the notebooks use it."""
 
 from kfcore.evaluation.evaluate import (  # noqa: F401
-    Trajectory, read_tum, write_tum, yaw_to_quaternion,
-    quaternion_to_yaw, associate, Evaluation, RegionStats,
-    evaluate, evaluate_files, read_frames_csv, region_lookup,
+    associate, Evaluation, RegionStats, evaluate,
+    evaluate_files, read_frames_csv, region_lookup,
 )
 from kfcore.evaluation.report import (  # noqa: F401
-    MethodResult, write_report, comparison_table,
+    MethodResult, write_report, comparison_table, comparison_text,
 )
 
 __all__ = [
-    "Trajectory", "read_tum", "write_tum", "yaw_to_quaternion", "quaternion_to_yaw",
     "associate", "Evaluation", "RegionStats", "evaluate", "evaluate_files",
     "read_frames_csv", "region_lookup", "MethodResult", "write_report", "comparison_table",
+    "comparison_text",
 ]

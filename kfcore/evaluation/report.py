@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MethodResult", "write_report", "comparison_table"]
+__all__ = ["MethodResult", "write_report", "comparison_table", "comparison_text"]
 
 
 @dataclass
@@ -26,17 +26,19 @@ class MethodResult:
     """One localization method's outcome on a run, for the report."""
 
     name: str
-    run: object            # kfcore.mapping.localize.LocalizationRun
+    run: object            # kfcore.mapping.localize_run.LocalizationRun
     evaluation: object     # kfcore.evaluation.evaluate.Evaluation
     n_keyframes: int
     note: str = ""
 
 
 def _plt():
-    import matplotlib
+    # matplotlib is only needed when a report is drawn, and its backend must be chosen
+    # (Agg, no display) before pyplot is imported
+    import matplotlib  # lazy: see above
 
     matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: after the backend is chosen
 
     return plt
 

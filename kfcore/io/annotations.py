@@ -33,7 +33,7 @@ import warnings
 
 import numpy as np
 
-from kfcore.io.store import StoreError, read_root_attributes, resolve_store
+from kfcore.io.store_format import StoreError, read_root_attributes, resolve_store
 
 __all__ = ["Annotations", "ANNOTATION_KINDS", "CSV_COLUMNS", "create_annotations_group",
            "count_items", "copy_items", "merge_items"]

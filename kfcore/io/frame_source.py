@@ -18,6 +18,11 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+try:  # Pillow reads an image's size from its header; without it the file is decoded
+    from PIL import Image
+except ImportError:  # pragma: no cover - Pillow comes with matplotlib and scikit-image
+    Image = None
+
 __all__ = ["FrameSource", "VideoFrames", "FolderFrames", "open_frames", "IMAGE_SUFFIXES",
            "natural_key"]
 
@@ -157,11 +162,9 @@ class FolderFrames(FrameSource):
 
     def _size_of(self, file: Path) -> tuple[int, int]:
         try:
-            from PIL import Image
-
             with Image.open(file) as im:
                 return im.size
-        except Exception:
+        except Exception:  # no Pillow (Image is None), or a format it does not read
             img = self._decode(file, raw=True)
             return img.shape[1], img.shape[0]
 

@@ -32,4 +32,5 @@ def ceiling_pairs_camera() -> Camera:
 
 def default_ceiling_pairs_dir() -> Path:
     """Where the folder is when the project sits beside ``shared/`` (may not exist)."""
-    return Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "ceiling_pairs"
+    # kfcore/io/realdata.py -> the project folder is parents[2], shared/ sits beside it
+    return Path(__file__).resolve().parents[3] / "shared" / "data" / "real" / "ceiling_pairs"

@@ -1,31 +1,53 @@
-"""Map building and use: keyframe extraction, the global map (chaining, pose graph, mosaic), localization and the baselines.
+"""Map building and use: keyframe extraction, the global map (chaining, pose graph, assembly, mosaic), localization, the baselines and their parameters.
 
-Layer: above :mod:`kfcore.matching` and :mod:`kfcore.keyframe_map`."""
+Layer: above :mod:`kfcore.matching`, :mod:`kfcore.keyframe_map` and :mod:`kfcore.io`; below evaluation, the CLI
+and the workbench. Modules import their siblings directly, never this package."""
 
 from kfcore.mapping.baselines import (  # noqa: F401
     every_k_indices, every_k_map, FeatureOnlyLocalizer, DEFAULT_MIN_INLIERS,
 )
-from kfcore.mapping.global_map import (  # noqa: F401
-    links_from_extraction, chain_poses, map_from_extraction, build_map,
-    Mosaic, make_mosaic, keyframe_footprints, map_params,
-    frame_coverage, refine_poses, PoseGraphResult,
+from kfcore.mapping.build import (  # noqa: F401
+    map_params, map_from_extraction, build_map,
+)
+from kfcore.mapping.chain import (  # noqa: F401
+    check_pose, links_from_extraction, chain_poses, segment_anchors,
+)
+from kfcore.mapping.frames import (  # noqa: F401
+    as_gray_uint8, iter_indexed_frames, single_threaded_opencv,
+)
+from kfcore.mapping.keyframe_selection import (  # noqa: F401
+    KeyframeSelection, select_next_keyframe,
 )
 from kfcore.mapping.keyframes import (  # noqa: F401
-    KeyframeSelection, PairScore, WindowStep, KeyframeExtraction,
-    Cancelled, select_next_keyframe, score_pair, iter_windows,
-    extract_keyframes, as_gray_uint8, iter_indexed_frames, single_threaded_opencv,
+    WindowStep, KeyframeExtraction, Cancelled, iter_windows,
+    extract_keyframes,
 )
 from kfcore.mapping.localize import (  # noqa: F401
-    DEFAULT_MIN_SIMILARITY, FrameLocalization, LocalizationRun, Localizer,
-    localize_frames, shortlist_recall, ShortlistRecall, params_of_map,
+    FrameLocalization, Localizer, params_of_map,
+)
+from kfcore.mapping.localize_run import (  # noqa: F401
+    LocalizationRun, localize_frames, ShortlistRecall, shortlist_recall,
+)
+from kfcore.mapping.mosaic import (  # noqa: F401
+    Mosaic, make_mosaic, keyframe_footprints, frame_coverage,
+)
+from kfcore.mapping.pair_score import (  # noqa: F401
+    PairScore, score_pair,
+)
+from kfcore.mapping.params import (  # noqa: F401
+    PoseGraphParams, LocalizerParams, DEFAULT_MIN_SIMILARITY,
+)
+from kfcore.mapping.pose_graph import (  # noqa: F401
+    PoseGraphResult, refine_poses,
 )
 
 __all__ = [
-    "every_k_indices", "every_k_map", "FeatureOnlyLocalizer", "DEFAULT_MIN_INLIERS", "links_from_extraction",
-    "chain_poses", "map_from_extraction", "build_map", "Mosaic", "make_mosaic",
-    "keyframe_footprints", "map_params", "frame_coverage", "refine_poses", "PoseGraphResult",
-    "KeyframeSelection", "PairScore", "WindowStep", "KeyframeExtraction", "Cancelled",
-    "select_next_keyframe", "score_pair", "iter_windows", "extract_keyframes", "as_gray_uint8",
-    "iter_indexed_frames", "single_threaded_opencv", "DEFAULT_MIN_SIMILARITY", "FrameLocalization", "LocalizationRun",
-    "Localizer", "localize_frames", "shortlist_recall", "ShortlistRecall", "params_of_map",
+    "every_k_indices", "every_k_map", "FeatureOnlyLocalizer", "DEFAULT_MIN_INLIERS", "map_params",
+    "map_from_extraction", "build_map", "check_pose", "links_from_extraction", "chain_poses",
+    "segment_anchors", "as_gray_uint8", "iter_indexed_frames", "single_threaded_opencv", "KeyframeSelection",
+    "select_next_keyframe", "WindowStep", "KeyframeExtraction", "Cancelled", "iter_windows",
+    "extract_keyframes", "FrameLocalization", "Localizer", "params_of_map", "LocalizationRun",
+    "localize_frames", "ShortlistRecall", "shortlist_recall", "Mosaic", "make_mosaic",
+    "keyframe_footprints", "frame_coverage", "PairScore", "score_pair", "PoseGraphParams",
+    "LocalizerParams", "DEFAULT_MIN_SIMILARITY", "PoseGraphResult", "refine_poses",
 ]

@@ -27,9 +27,13 @@ import numpy as np
 
 from kfcore.camera import Camera, compose, relative_pose_from_motion
 from kfcore.keyframe_map import KeyframeMap, make_provenance
-from kfcore.mapping.keyframes import (KeyframeExtraction, PairScore, as_gray_uint8,
-                              iter_indexed_frames, score_pair, single_threaded_opencv)
+from kfcore.mapping.build import map_from_extraction
+from kfcore.mapping.frames import as_gray_uint8, iter_indexed_frames, single_threaded_opencv
+from kfcore.mapping.keyframes import KeyframeExtraction
+from kfcore.mapping.pair_score import PairScore, score_pair
 from kfcore.mapping.localize import FrameLocalization, params_of_map
+from kfcore.matching.features import compute_features, match_features
+from kfcore.matching.params import MatchParams
 
 __all__ = ["every_k_indices", "every_k_map", "FeatureOnlyLocalizer", "DEFAULT_MIN_INLIERS"]
 
@@ -70,12 +74,9 @@ def every_k_map(source, camera: Camera, params=None, *, n_keyframes: int,
     KeyframeMap
         ``windows`` is empty; a link that does not match (``S = 0``) starts a
         new segment, anchored on the earlier keyframe it matches best (as in
-        :func:`kfcore.mapping.global_map.map_from_extraction`).
+        :func:`kfcore.mapping.build.map_from_extraction`, whose loop closures
+        refine the poses too).
     """
-    from kfcore.matching.features import compute_features
-    from kfcore.mapping.global_map import map_from_extraction
-    from kfcore.matching.params import MatchParams
-
     params = MatchParams() if params is None else params
     if n_frames is None:
         try:
@@ -88,9 +89,7 @@ def every_k_map(source, camera: Camera, params=None, *, n_keyframes: int,
     for pos, (idx, img) in enumerate(iter_indexed_frames(source)):
         if pos in wanted_set:
             img = as_gray_uint8(img, name=f"frame {idx}")
-            if img.shape != (camera.height, camera.width):
-                raise ValueError(f"frame {idx} is {img.shape[1]}x{img.shape[0]} but the camera "
-                                 f"is {camera.width}x{camera.height}")
+            camera.check_frame_size(img.shape[1], img.shape[0], name=f"frame {idx}")
             frame_indices.append(idx)
             images.append(img)
     if not images:
@@ -118,7 +117,7 @@ def every_k_map(source, camera: Camera, params=None, *, n_keyframes: int,
     with single_threaded_opencv():
         kmap = map_from_extraction(ext, camera, params, origin=origin, provenance=prov)
     k = int(round(n_frames / n_keyframes))
-    kmap.params = {"match": params.to_dict(),
+    kmap.params = {"match": params.to_dict(), "pose_graph": kmap.params["pose_graph"],
                    "baseline": {"name": "every_k", "k": k, "n_keyframes": int(n_keyframes),
                                 "n_frames": int(n_frames)}}
     return kmap.validate()
@@ -142,8 +141,6 @@ class FeatureOnlyLocalizer:
 
     def __init__(self, kmap: KeyframeMap, params=None, *, min_inliers: int = DEFAULT_MIN_INLIERS,
                  ransac_threshold_px: float = 3.0):
-        from kfcore.matching.features import compute_features
-
         if not isinstance(kmap, KeyframeMap):
             raise ValueError(f"FeatureOnlyLocalizer needs a KeyframeMap, got {type(kmap).__name__}")
         if isinstance(min_inliers, bool) or not isinstance(min_inliers, (int, np.integer)) \
@@ -163,9 +160,8 @@ class FeatureOnlyLocalizer:
 
     def check_frame(self, image, *, name: str = "frame") -> np.ndarray:
         img = as_gray_uint8(image, name=name)
-        if img.shape != (self.camera.height, self.camera.width):
-            raise ValueError(f"{name} is {img.shape[1]}x{img.shape[0]} but the map's camera is "
-                             f"{self.camera.width}x{self.camera.height}")
+        self.camera.check_frame_size(img.shape[1], img.shape[0], name=name,
+                                     whose="the map's camera")
         return img
 
     def _metres(self, feats, idx) -> np.ndarray:
@@ -174,8 +170,6 @@ class FeatureOnlyLocalizer:
 
     def inliers(self, fa, fb):
         """``(n_inliers, relative_pose or None)`` of a keyframe's and a frame's features."""
-        from kfcore.matching.features import match_features
-
         if len(fa) < 3 or len(fb) < 3:
             return 0, None
         m = match_features(fa, fb, self.params)
@@ -197,8 +191,6 @@ class FeatureOnlyLocalizer:
     def localize(self, image, *, frame_index: int = 0, features=None, **_ignored
                  ) -> FrameLocalization:
         """Localize one frame by the most RANSAC inliers (``similarities`` = inlier counts)."""
-        from kfcore.matching.features import compute_features
-
         with single_threaded_opencv():
             img = self.check_frame(image, name=f"frame {frame_index}")
             fb = compute_features(img, self.params) if features is None else features

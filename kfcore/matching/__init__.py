@@ -30,8 +30,13 @@ from kfcore.matching.rigid_fit import (  # noqa: F401
     RigidFit, fit_rigid, fit_rigid_robust,
 )
 from kfcore.matching.sad import (  # noqa: F401
-    BlockSearch, BlockSearcher, ImageTables, search_blocks,
-    candidate_positions_ok, METHODS,
+    BlockSearch, BlockSearcher, search_blocks, METHODS,
+)
+from kfcore.matching.sad_inputs import (  # noqa: F401
+    candidate_positions_ok,
+)
+from kfcore.matching.sad_tables import (  # noqa: F401
+    ImageTables,
 )
 from kfcore.matching.similarity import (  # noqa: F401
     Similarity, pearson, similarity,

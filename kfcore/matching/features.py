@@ -15,7 +15,7 @@ import numpy as np
 
 from kfcore.matching.images import to_gray_float, working_image
 from kfcore.matching.params import MatchParams
-from kfcore.matching.sad import ImageTables
+from kfcore.matching.sad_tables import ImageTables
 
 __all__ = ["Features", "FeatureMatches", "compute_features", "match_features"]
 
@@ -47,7 +47,7 @@ class Features:
         ``image`` rounded to uint8 (what the detector saw, and what the
         subblock stage compares).
 
-    ``search_tables`` (the :class:`kfcore.matching.sad.ImageTables` of ``image_u8``)
+    ``search_tables`` (the :class:`kfcore.matching.sad_tables.ImageTables` of ``image_u8``)
     and ``hamming_rows`` (the descriptors as the Hamming search reads them)
     are computed on first use and kept, so that every match against this
     frame shares them; they are not pickled.

@@ -129,10 +129,7 @@ def check_frame_matches_camera(image: np.ndarray, camera: Camera, *, name: str =
     if not isinstance(camera, Camera):
         raise ValueError(f"camera must be a kfcore.Camera, got {type(camera).__name__}")
     h, w = image.shape[:2]
-    if (w, h) != (camera.width, camera.height):
-        raise ValueError(f"{name} is {w} x {h} pixels but the camera is {camera.width} x "
-                         f"{camera.height}; give the camera of these frames "
-                         "(Camera.scaled for a resized video)")
+    camera.check_frame_size(w, h, name=name)
 
 
 def working_size(width: int, height: int, working_width: int | None) -> tuple[int, int]:

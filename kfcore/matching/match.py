@@ -190,10 +190,8 @@ def _features(frame, cached: Features | None, camera: Camera, params: MatchParam
     if frame is None:
         raise ValueError(f"{name} is None and no features were given for it")
     shape = np.shape(frame)
-    if len(shape) in (2, 3) and shape[:2] != expected and min(shape[:2]) > 0:
-        raise ValueError(f"{name} is {shape[1]} x {shape[0]} pixels but the camera is "
-                         f"{camera.width} x {camera.height}; give the camera of these frames "
-                         "(Camera.scaled for a resized video)")
+    if len(shape) in (2, 3) and min(shape[:2]) > 0:
+        camera.check_frame_size(shape[1], shape[0], name=name)
     return compute_features(frame, params, name=name)
 
 

@@ -1,9 +1,11 @@
 """Every tunable of the matching engine, in one frozen, validated object.
 
 :class:`MatchParams` is passed to every stage of :func:`kfcore.match`. It is
-immutable; derive variants with :meth:`MatchParams.replace` (a thin wrapper of
-:func:`dataclasses.replace` that validates again). ``to_dict`` / ``from_dict``
-round-trip through plain Python types (YAML / JSON / zarr attributes).
+immutable; derive variants with :meth:`MatchParams.replace` (validated again).
+``to_dict`` / ``from_dict`` round-trip through plain Python types (YAML / JSON /
+zarr attributes). Each field's rule (bounds, choices, what ``None`` means) is
+declared once, in its metadata (:mod:`kfcore.parameters`): the validation and
+the workbench's widgets both read it.
 
 Pixel quantities (tolerances, block size, radius, thresholds) are in pixels of
 the *working image*: frames wider than ``working_width`` are downsampled to
@@ -12,9 +14,9 @@ that width before anything else (see :mod:`kfcore.matching.images`).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace as _dc_replace
-import math
-from typing import Any, Mapping
+from dataclasses import dataclass
+
+from kfcore.parameters import Parameters, choice, int_pair, number
 
 __all__ = ["MatchParams", "FEATURE_TYPES", "MATCHERS", "SAD_METHODS"]
 
@@ -23,25 +25,8 @@ MATCHERS = ("ratio", "cross_check")
 SAD_METHODS = ("fast", "full")
 
 
-def _check_number(name: str, value: Any, *, low: float | None = None, high: float | None = None,
-                  low_open: bool = False, integer: bool = False, allow_none: bool = False):
-    if value is None and allow_none:
-        return
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or (
-            integer and not float(value).is_integer()):
-        kind = "an integer" if integer else "a number"
-        raise ValueError(f"MatchParams.{name} must be {kind}, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"MatchParams.{name} must be finite, got {value!r}")
-    if low is not None and (value < low or (low_open and value == low)):
-        op = ">" if low_open else ">="
-        raise ValueError(f"MatchParams.{name} must be {op} {low}, got {value!r}")
-    if high is not None and value > high:
-        raise ValueError(f"MatchParams.{name} must be <= {high}, got {value!r}")
-
-
 @dataclass(frozen=True)
-class MatchParams:
+class MatchParams(Parameters):
     """Parameters of the content-based matching of two frames (section 3.1).
 
     Parameters
@@ -107,93 +92,30 @@ class MatchParams:
         full resolution.
     """
 
-    feature_type: str = "orb"
-    n_features: int = 500
-    fast_threshold: int = 12
-    matcher: str = "ratio"
-    ratio: float = 0.8
-    max_matches: int = 1000
-    ceiling_tolerance_px: float = 3.0
-    ceiling_tolerance_rel: float = 0.02
-    ceiling_seeds: int = 4
-    min_matches: int = 8
-    min_ceiling_points: int = 6
-    fit_tolerance_px: float = 3.0
-    min_overlap: float = 0.05
-    block_shape: tuple[int, int] = (16, 16)
-    search_radius: int | None = 8
-    sad_method: str = "fast"
-    texture_threshold: float = 4.0
-    mismatch_dh_deg: float = 1.0
-    mismatch_dx_px: float = 2.0
-    mismatch_dy_px: float = 2.0
-    working_width: int | None = 640
+    _whole_floats_are_integers = True       # 16.0 from a YAML file is the integer 16
 
-    def __post_init__(self):
-        if self.feature_type not in FEATURE_TYPES:
-            raise ValueError(f"MatchParams.feature_type must be one of {FEATURE_TYPES}, "
-                             f"got {self.feature_type!r}")
-        if self.matcher not in MATCHERS:
-            raise ValueError(f"MatchParams.matcher must be one of {MATCHERS}, got {self.matcher!r}")
-        if self.sad_method not in SAD_METHODS:
-            raise ValueError(f"MatchParams.sad_method must be one of {SAD_METHODS}, "
-                             f"got {self.sad_method!r}")
-        _check_number("n_features", self.n_features, low=1, integer=True)
-        _check_number("fast_threshold", self.fast_threshold, low=1, high=254, integer=True)
-        _check_number("ratio", self.ratio, low=0.0, high=1.0, low_open=True)
-        _check_number("max_matches", self.max_matches, low=2, integer=True)
-        _check_number("ceiling_tolerance_px", self.ceiling_tolerance_px, low=0.0, low_open=True)
-        _check_number("ceiling_tolerance_rel", self.ceiling_tolerance_rel, low=0.0, high=1.0)
-        _check_number("ceiling_seeds", self.ceiling_seeds, low=1, integer=True)
-        _check_number("min_matches", self.min_matches, low=2, integer=True)
-        _check_number("min_ceiling_points", self.min_ceiling_points, low=2, integer=True)
-        _check_number("fit_tolerance_px", self.fit_tolerance_px, low=0.0, low_open=True)
-        _check_number("min_overlap", self.min_overlap, low=0.0, high=1.0)
-        shape = self.block_shape
-        if (not isinstance(shape, (tuple, list)) or len(shape) != 2
-                or any(isinstance(s, bool) or not isinstance(s, int) or s < 2 for s in shape)):
-            raise ValueError("MatchParams.block_shape must be two integers >= 2 (rows, columns), "
-                             f"got {shape!r}")
-        object.__setattr__(self, "block_shape", (int(shape[0]), int(shape[1])))
-        _check_number("search_radius", self.search_radius, low=0, integer=True, allow_none=True)
-        _check_number("texture_threshold", self.texture_threshold, low=0.0)
-        _check_number("mismatch_dh_deg", self.mismatch_dh_deg, low=0.0, high=90.0)
-        _check_number("mismatch_dx_px", self.mismatch_dx_px, low=0.0)
-        _check_number("mismatch_dy_px", self.mismatch_dy_px, low=0.0)
-        _check_number("working_width", self.working_width, low=16, integer=True, allow_none=True)
-        for name in ("n_features", "fast_threshold", "max_matches", "ceiling_seeds", "min_matches",
-                     "min_ceiling_points"):
-            object.__setattr__(self, name, int(getattr(self, name)))
-        for name in ("search_radius", "working_width"):
-            if getattr(self, name) is not None:
-                object.__setattr__(self, name, int(getattr(self, name)))
-
-    # -- derivation and serialisation ---------------------------------------
-    def replace(self, **changes) -> "MatchParams":
-        """A copy with some fields changed (validated); an unknown name is a ValueError."""
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise ValueError(f"unknown MatchParams field(s): {', '.join(sorted(unknown))}")
-        return _dc_replace(self, **changes)
-
-    def to_dict(self) -> dict:
-        """Plain-type dictionary (``block_shape`` as a list)."""
-        data = asdict(self)
-        data["block_shape"] = list(self.block_shape)
-        return data
-
-    @classmethod
-    def from_dict(cls, data: Mapping) -> "MatchParams":
-        """Inverse of :meth:`to_dict`; missing keys take their defaults, unknown keys are an error."""
-        if not isinstance(data, Mapping):
-            raise ValueError(f"match parameters must be a mapping, got {type(data).__name__}")
-        data = dict(data)
-        unknown = set(data) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"unknown MatchParams field(s): {', '.join(sorted(unknown))}")
-        if "block_shape" in data and isinstance(data["block_shape"], list):
-            data["block_shape"] = tuple(data["block_shape"])
-        return cls(**data)
+    feature_type: str = choice("orb", FEATURE_TYPES)
+    n_features: int = number(500, low=1, integer=True)
+    fast_threshold: int = number(12, low=1, high=254, integer=True)
+    matcher: str = choice("ratio", MATCHERS)
+    ratio: float = number(0.8, low=0.0, high=1.0, low_open=True)
+    max_matches: int = number(1000, low=2, integer=True)
+    ceiling_tolerance_px: float = number(3.0, low=0.0, low_open=True, unit="px")
+    ceiling_tolerance_rel: float = number(0.02, low=0.0, high=1.0)
+    ceiling_seeds: int = number(4, low=1, integer=True)
+    min_matches: int = number(8, low=2, integer=True)
+    min_ceiling_points: int = number(6, low=2, integer=True)
+    fit_tolerance_px: float = number(3.0, low=0.0, low_open=True, unit="px")
+    min_overlap: float = number(0.05, low=0.0, high=1.0)
+    block_shape: tuple[int, int] = int_pair((16, 16), low=2, what="rows, columns")
+    search_radius: int | None = number(8, low=0, integer=True, none_means="exhaustive", unit="px")
+    sad_method: str = choice("fast", SAD_METHODS)
+    texture_threshold: float = number(4.0, low=0.0)
+    mismatch_dh_deg: float = number(1.0, low=0.0, high=90.0, unit="deg")
+    mismatch_dx_px: float = number(2.0, low=0.0, unit="px")
+    mismatch_dy_px: float = number(2.0, low=0.0, unit="px")
+    working_width: int | None = number(640, low=16, integer=True, none_means="full resolution",
+                                       unit="px")
 
     @property
     def feature_key(self) -> tuple:

@@ -23,7 +23,9 @@ import cv2
 import numpy as np
 
 from kfcore.matching.overlap import Overlap
-from kfcore.matching.sad import BlockSearcher, ImageTables, candidate_positions_ok, window_view
+from kfcore.matching.sad import BlockSearcher
+from kfcore.matching.sad_inputs import candidate_positions_ok, window_view
+from kfcore.matching.sad_tables import ImageTables
 
 __all__ = ["Subblocks", "SearchableBlocks", "block_grid", "rebuild_subblocks", "searchable_blocks",
            "gather_blocks", "STATUSES"]
@@ -167,7 +169,7 @@ class SearchableBlocks:
         Warped A rounded to uint8 (what the SAD search reads).
     positions_ok : ndarray, (H - M + 1, W - N + 1) bool or None
         Where a block lies fully inside the overlap mask
-        (:func:`kfcore.matching.sad.candidate_positions_ok`): the candidate positions
+        (:func:`kfcore.matching.sad_inputs.candidate_positions_ok`): the candidate positions
         of the SAD search, and ``inside`` at the grid origins.
     """
 
@@ -258,7 +260,7 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
         the blocks searched with it.
     stop_after : sequence of int
         Counts of searched blocks after which ``stop`` is asked.
-    tables_b : kfcore.matching.sad.ImageTables, optional
+    tables_b : kfcore.matching.sad_tables.ImageTables, optional
         The search tables of ``image_b`` when it is uint8 and they are already
         computed (:attr:`kfcore.matching.features.Features.search_tables`); ignored otherwise.
 

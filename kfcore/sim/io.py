@@ -15,26 +15,24 @@ Layout of ``out_dir``::
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 import shutil
 
 import cv2
+from tqdm import tqdm
 import yaml
+
+from kfcore.io.tum import write_tum as write_tum_file
 
 __all__ = ["write_run", "write_tum", "scene_document"]
 
 
 def write_tum(path, groundtruth) -> Path:
-    """Write ``timestamp x y z qx qy qz qw`` lines (z = 0, rotation about z by the heading)."""
-    path = Path(path)
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write("# timestamp x y z qx qy qz qw\n")
-        for t, x, y, h in groundtruth[["timestamp", "x", "y", "heading"]].itertuples(index=False):
-            fh.write(f"{t:.6f} {x:.6f} {y:.6f} 0.000000 0.000000 0.000000 "
-                     f"{math.sin(h / 2):.9f} {math.cos(h / 2):.9f}\n")
-    return path
+    """Write the ground truth table (``timestamp, x, y, heading``) as a TUM file (z = 0, rotation
+    about z by the heading), with the project's one TUM writer (:func:`kfcore.io.tum.write_tum`)."""
+    return write_tum_file(path, groundtruth["timestamp"].to_numpy(float),
+                          groundtruth[["x", "y", "heading"]].to_numpy(float))
 
 
 def scene_document(run) -> dict:
@@ -73,8 +71,6 @@ def write_run(run, out_dir, *, video: bool = False, progress: bool = True,
     pathlib.Path
         ``out_dir``.
     """
-    from tqdm import tqdm
-
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ValueError(f"output path {out_dir} exists and is not a folder")

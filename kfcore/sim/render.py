@@ -27,7 +27,7 @@ import numpy as np
 
 from kfcore.camera import Camera
 from kfcore.sim.geometry import segment_point_distance
-from kfcore.sim.scene import Scene, Surface
+from kfcore.sim.scene_model import Scene, Surface
 from kfcore.sim.textures import Atlas, build_atlas
 
 __all__ = ["VerticalQuad", "build_surfaces", "Renderer", "CastResult", "tilt_rotation",

@@ -6,14 +6,16 @@ from dataclasses import dataclass
 import math
 from typing import Iterator, Mapping
 
+import cv2
 import numpy as np
 import pandas as pd
 
 from kfcore.camera import Camera, motion_from_relative_pose, relative
+from kfcore.sim.geometry import points_in_convex
 from kfcore.sim.nuisances import Nuisances, apply_photometric, occluder_footprint
 from kfcore.sim.presets import load_scene
 from kfcore.sim.render import Renderer, make_camera
-from kfcore.sim.scene import Scene
+from kfcore.sim.scene_model import Scene
 from kfcore.sim.trajectory import Trajectory, sample_trajectory
 
 __all__ = ["Frame", "Run", "simulate", "parse_size"]
@@ -168,8 +170,6 @@ class Run:
     def _render_carried(self, i: int) -> np.ndarray:
         """A frame taken while carried: the view from the nearest point on the floor plan,
         strongly blurred (the robot swings in the carrier's hands)."""
-        import cv2
-
         x, y, h = self._poses[i]
         xy = np.array([x, y])
         if self.scene.region_of(xy) < 0:
@@ -206,8 +206,6 @@ class Run:
 
 def points_inside_any(space, robot_xy, footprint) -> bool:
     """Whether the person would stand on the robot or in furniture."""
-    from kfcore.sim.geometry import points_in_convex
-
     if points_in_convex(footprint, np.asarray(robot_xy, float), tol=0.3):
         return True
     for f in space.furniture:

@@ -14,8 +14,9 @@ import math
 
 import cv2
 import numpy as np
+import skimage.data
 
-from kfcore.camera import Camera, motion_from_relative_pose, relative
+from kfcore.camera import Camera, compose, motion_from_relative_pose, relative
 
 __all__ = ["CeilingCanvas", "texture", "render_ceiling_view", "make_pair", "SyntheticPair",
            "TEXTURES"]
@@ -34,8 +35,6 @@ def texture(name: str, *, size: int | None = None) -> np.ndarray:
     size : int, optional
         Resize (keeping aspect) so the shorter side is ``size`` pixels.
     """
-    import skimage.data
-
     getter = getattr(skimage.data, name, None)
     if getter is None or not callable(getter):
         raise ValueError(f"unknown texture {name!r}; known: {', '.join(TEXTURES)}")
@@ -134,8 +133,6 @@ def make_pair(texture_name: str = "brick", *, angle_deg: float = 10.0, shift_px=
     sx, sy = camera.pixels_per_metre
     pose_a = np.asarray(pose_a, dtype=float)
     delta = np.array([shift_px[0] / sx, shift_px[1] / sy, math.radians(angle_deg)])
-    from kfcore.camera import compose
-
     pose_b = compose(pose_a, delta)
     rel = relative(pose_a, pose_b)
     alpha, tau = motion_from_relative_pose(rel)

@@ -24,8 +24,9 @@ import math
 
 import cv2
 import numpy as np
+import skimage.data
 
-from kfcore.sim.scene import CeilingObject, Scene, Surface, WallFeature
+from kfcore.sim.scene_model import CeilingObject, Scene, Surface, WallFeature
 
 __all__ = ["Strip", "Atlas", "build_atlas", "surface_texture", "object_model", "load_photo"]
 
@@ -35,8 +36,6 @@ PAD = 3  # pixels of padding around every wall strip
 @lru_cache(maxsize=32)
 def load_photo(name: str, color: bool) -> np.ndarray:
     """A scikit-image photograph as float32, gray ``(h, w)`` or RGB ``(h, w, 3)``, 0..255."""
-    import skimage.data
-
     img = np.asarray(getattr(skimage.data, name)())
     if img.ndim == 3:
         img = img[..., :3]

@@ -16,7 +16,7 @@ import pandas as pd
 
 from kfcore.camera import wrap_angle
 from kfcore.sim.geometry import points_in_convex
-from kfcore.sim.scene import RunSpec, Scene, SceneError, Space, Step
+from kfcore.sim.scene_model import RunSpec, Scene, SceneError, Space, Step
 
 __all__ = ["Segment", "Trajectory", "plan_run", "coverage_waypoints", "sample_trajectory"]
 

@@ -12,7 +12,10 @@ from pathlib import Path
 import shutil
 import sys
 
+from playwright.sync_api import sync_playwright
 import pytest
+
+from workbench.demo_data import ensure_demo
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -22,8 +25,6 @@ from server_util import CHROMIUM, CHROMIUM_ARGS, Server, start_server, stop_serv
 @pytest.fixture(scope="session")
 def browser_demo(tmp_path_factory):
     """The `tiny` demo in a private cache, and a copy of its map that tests may annotate."""
-    from workbench.demo_data import ensure_demo
-
     cache = tmp_path_factory.mktemp("kfmap-browser-cache")
     demo = ensure_demo("tiny", cache=cache, progress=lambda *a: None)
     work = tmp_path_factory.mktemp("kfmap-browser-map")
@@ -48,8 +49,6 @@ def browser():
     if not CHROMIUM.exists():
         pytest.skip("Debian's chromium is not installed at /usr/bin/chromium "
                     "(scripts/test installs it with apt)")
-    from playwright.sync_api import sync_playwright
-
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
         try:

@@ -5,8 +5,12 @@ from __future__ import annotations
 import re
 import time
 
+import cv2
+import numpy as np
 import pytest
 from playwright.sync_api import expect
+
+from kfcore import Annotations
 
 pytestmark = pytest.mark.browser
 
@@ -30,9 +34,6 @@ def s_value(pg) -> float:
 
 def blue_pixels(png: bytes) -> int:
     """Pixels of the similarity curve's blue (#1f77b4) in a screenshot."""
-    import cv2
-    import numpy as np
-
     img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR).astype(int)
     b, g, r = img[..., 0], img[..., 1], img[..., 2]
     return int(((abs(r - 31) < 30) & (abs(g - 119) < 30) & (abs(b - 180) < 30)).sum())
@@ -65,7 +66,7 @@ def test_pair_inspector_shows_S_and_follows_a_parameter(server, new_page, artifa
     s_before = s_value(pg)
     assert s_before > 0
     text_before = pg.locator(".kf-similarity .kf-S").inner_text()
-    pg.locator(".kf-param-block-shape select").select_option("8")
+    set_number(pg, ".kf-param-block-shape", "(8, 8)")   # (rows, columns) of a subblock
     expect(pg.locator(".kf-similarity .kf-S")).not_to_have_text(text_before,
                                                                 timeout=ACTION_TIMEOUT)
     s_after = s_value(pg)
@@ -139,8 +140,6 @@ def test_annotation_survives_reload_and_shows_in_a_second_context(server, new_pa
     # the first page picks it up by itself (periodic re-read of the store)
     expect(pg.locator(".kf-ann-table")).to_contain_text("second reviewer was here",
                                                        timeout=ACTION_TIMEOUT)
-    from kfcore.io.annotations import Annotations
-
     ann = Annotations(server.map_path)
     assert ann.labels()[1] == label
     assert {"lamp above the door flickers", "second reviewer was here"} <= {
@@ -205,8 +204,6 @@ def test_sign_placed_by_clicking_the_keyframe_image(server, new_page, artifacts_
     box = canvas.bounding_box()
     pg.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
     expect(pg.locator(".kf-ann-table")).to_contain_text(name, timeout=ACTION_TIMEOUT)
-    from kfcore.io.annotations import Annotations
-
     sign = [s for s in Annotations(server.map_path).signs() if s["name"] == name][0]
     assert sign["keyframe"] == 0 and sign["u"] is not None
     assert 0 <= sign["u"] < 320 and 0 <= sign["v"] < 240

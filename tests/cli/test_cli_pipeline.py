@@ -4,7 +4,13 @@ mosaic, demo --quick), exit codes, and the bad inputs of issue 4."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import time
 
 import cv2
 import numpy as np
@@ -154,7 +160,7 @@ def test_localize_refuses_another_camera(work, tmp_path, capsys):
     for name in sorted((work / "loc" / "frames").iterdir())[:3]:
         cv2.imwrite(str(small / name.name), cv2.resize(cv2.imread(str(name)), (160, 120)))
     _fails(["localize", str(work / "map.zarr"), str(small), "--out", str(tmp_path / "t.tum")],
-           capsys, "160x120")
+           capsys, "160 x 120")
     assert not (tmp_path / "t.tum").exists()
     _fails(["localize", str(tmp_path / "nomap.zarr"), str(work / "loc"), "--out",
             str(tmp_path / "t.tum")], capsys, "nomap.zarr")
@@ -169,14 +175,18 @@ def test_eval_bad_files(work, tmp_path, capsys):
 
 
 def test_ctrl_c_during_build_leaves_nothing(work, tmp_path):
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
 
+    # the tiny study walked five times over (430 frames): its build takes several seconds, so
+    # the Ctrl-C surely lands in the middle of it (the 86 frames alone can be done within the
+    # second the test waits, and a SIGINT during interpreter shutdown is not kf's to handle)
+    long = tmp_path.parent / f"{tmp_path.name}-long-study"
+    (long / "frames").mkdir(parents=True)
+    shutil.copy(work / "study" / "scene.yaml", long / "scene.yaml")
+    originals = sorted((work / "study" / "frames").glob("*.png"))
+    for i in range(5 * len(originals)):
+        (long / "frames" / f"{i:06d}.png").symlink_to(originals[i % len(originals)])
     out = tmp_path / "interrupted.zarr"
-    proc = subprocess.Popen([sys.executable, "-m", "kfcore.cli", "build", str(work / "study"),
+    proc = subprocess.Popen([sys.executable, "-m", "kfcore.cli", "build", str(long),
                              "--out", str(out), "--workers", "2", "--no-progress"],
                             stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                             cwd=Path(__file__).resolve().parents[2])

@@ -8,8 +8,8 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from kfcore.evaluation.evaluate import (Trajectory, associate, evaluate, evaluate_files, quaternion_to_yaw,
-                             read_frames_csv, read_tum, write_tum, yaw_to_quaternion)
+from kfcore.evaluation.evaluate import associate, evaluate, evaluate_files, read_frames_csv
+from kfcore.io.tum import Trajectory, quaternion_to_yaw, read_tum, write_tum, yaw_to_quaternion
 
 
 def _walk(n, seed=0):

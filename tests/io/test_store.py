@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from kfcore.io import store
+from kfcore.io import atomic_swap, store_write
 from kfcore.io.annotations import Annotations
 from kfcore.camera import Camera
 from kfcore.cli import main as kf_main
@@ -366,7 +366,7 @@ def test_overwrite_never_replaces_something_else(tmp_path, kmap, what):
 
 def test_fallback_without_rename_exchange(saved, monkeypatch):
     monkeypatch.setenv("KFMAP_NO_RENAME_EXCHANGE", "1")
-    assert store._exchange_function() is None
+    assert atomic_swap._exchange_function() is None
     Annotations(saved).set_decision(3, False)
     other = synthetic_keyframe_map(5, seed=4)
     save_map(other, saved, overwrite=True)
@@ -419,17 +419,19 @@ def test_leftovers_of_dead_saves_are_cleaned(saved, kmap):
         sleeper.wait()
 
 
-@pytest.mark.parametrize("stage", ["_write_store", "_fsync_tree", "_exchange"])
-def test_ctrl_c_before_the_swap_leaves_the_old_map(saved, kmap, monkeypatch, stage):
+@pytest.mark.parametrize("module, stage", [(store_write, "_write_store"),
+                                           (atomic_swap, "_fsync_tree"),
+                                           (atomic_swap, "_exchange")])
+def test_ctrl_c_before_the_swap_leaves_the_old_map(saved, kmap, monkeypatch, module, stage):
     before = {p.relative_to(saved): p.read_bytes() for p in saved.rglob("*") if p.is_file()}
-    real = getattr(store, stage)
+    real = getattr(module, stage)
 
     def interrupted(*args, **kwargs):
         if stage == "_write_store":
             real(*args, **kwargs)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(store, stage, interrupted)
+    monkeypatch.setattr(module, stage, interrupted)
     with pytest.raises(KeyboardInterrupt):
         save_map(synthetic_keyframe_map(5, seed=2), saved, overwrite=True)
     after = {p.relative_to(saved): p.read_bytes() for p in saved.rglob("*") if p.is_file()}
@@ -442,7 +444,7 @@ def test_ctrl_c_after_the_swap_leaves_the_new_map(saved, monkeypatch):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(store, "_discard", interrupted)
+    monkeypatch.setattr(atomic_swap, "_discard", interrupted)
     other = synthetic_keyframe_map(5, seed=2)
     with pytest.raises(KeyboardInterrupt):
         save_map(other, saved, overwrite=True)
@@ -458,7 +460,7 @@ def test_annotations_written_during_a_save_are_not_lost(saved, monkeypatch):
     kept = ann.add_note("before")
     removed = ann.add_note("removed during the save")
     ann.set_label(0, "room 1")
-    real = store._fsync_tree
+    real = atomic_swap._fsync_tree
     late = {}
 
     def write_meanwhile(folder):
@@ -467,7 +469,7 @@ def test_annotations_written_during_a_save_are_not_lost(saved, monkeypatch):
         ann.remove_note(removed)
         real(folder)
 
-    monkeypatch.setattr(store, "_fsync_tree", write_meanwhile)
+    monkeypatch.setattr(atomic_swap, "_fsync_tree", write_meanwhile)
     save_map(synthetic_keyframe_map(6, seed=1), saved, overwrite=True)
     after = Annotations(saved)
     assert sorted(n["id"] for n in after.notes()) == sorted([kept, late["note"]])

@@ -38,7 +38,7 @@ OLD = dict(n_keyframes=15, n_segments=2, seed=3)
 SAVER = textwrap.dedent("""
     import os, signal, sys
     from pathlib import Path
-    from kfcore.io import annotations, store
+    from kfcore.io import atomic_swap, store_write
     from kfcore.camera import Camera
     from kfcore.keyframe_map import synthetic_keyframe_map
 
@@ -63,24 +63,24 @@ SAVER = textwrap.dedent("""
         setattr(module, name, patched)
 
     if stage == "arrays-written":
-        before(annotations, "create_annotations_group")
+        before(store_write, "create_annotations_group")
     elif stage == "annotations-copied":
-        after(annotations, "copy_items")
+        after(store_write, "copy_items")
     elif stage == "fsynced":
-        after(store, "_fsync_tree")
+        after(atomic_swap, "_fsync_tree")
     elif stage == "swapped":
-        after(store, "_exchange")
+        after(atomic_swap, "_exchange")
     elif stage == "merging":
-        before(annotations, "merge_items")
+        before(store_write, "merge_items")
     elif stage == "deleting-old":
-        real_rmtree = store.shutil.rmtree
+        real_rmtree = atomic_swap.shutil.rmtree
         def half_rmtree(path, ignore_errors=False):
             files = sorted(Path(path).rglob("*"))
             for f in files[: len(files) // 2]:
                 if f.is_file():
                     f.unlink()
             die()
-        store.shutil.rmtree = half_rmtree
+        atomic_swap.shutil.rmtree = half_rmtree
     elif stage == "set-aside":          # fallback without renameat2
         real_rename = os.rename
         def rename(src, dst, *a, **k):
@@ -89,7 +89,7 @@ SAVER = textwrap.dedent("""
                 die()
         os.rename = rename
     print("writing", flush=True)
-    store.save_map(kmap, target, overwrite=True)
+    store_write.save_map(kmap, target, overwrite=True)
     print("saved", flush=True)
 """)
 

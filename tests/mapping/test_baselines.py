@@ -55,8 +55,6 @@ def test_every_k_map_breaks_when_keyframes_do_not_overlap(tiny):
 
 
 def test_feature_only_localizes_a_frame(tiny):
-    from kfcore.mapping.global_map import build_map
-
     study, other, frames, gt = tiny
     kmap = every_k_map(frames, study.camera, n_keyframes=6, origin=gt[0])
     loc = FeatureOnlyLocalizer(kmap)
@@ -79,5 +77,5 @@ def test_bad_arguments(tiny):
     kmap = every_k_map(frames[:10], study.camera, n_keyframes=2, origin=gt[0])
     with pytest.raises(ValueError, match="min_inliers"):
         FeatureOnlyLocalizer(kmap, min_inliers=1)
-    with pytest.raises(ValueError, match="160x120"):
+    with pytest.raises(ValueError, match="160 x 120"):
         FeatureOnlyLocalizer(kmap).localize(np.zeros((120, 160), np.uint8))

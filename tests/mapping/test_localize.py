@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kfcore.mapping.localize import Localizer, localize_frames, shortlist_recall
+from kfcore.io import read_tum
+from kfcore.mapping import Localizer, localize_frames, shortlist_recall
 
 
 @pytest.fixture(scope="module")
@@ -80,8 +81,6 @@ def test_localize_frames_parallel_equals_serial(setup, tmp_path):
     assert a.share_localized == 1.0
     np.testing.assert_allclose(a.timestamp, [i / 3.0 for i, _ in frames])
     a.write_tum(tmp_path / "t.tum")
-    from kfcore.evaluation.evaluate import read_tum
-
     tr = read_tum(tmp_path / "t.tum")
     np.testing.assert_allclose(tr.poses[:, :2], truth[:, :2], atol=0.05)
     df = a.to_frame()
@@ -105,7 +104,7 @@ def test_cancel_and_progress(setup):
 def test_bad_inputs(setup):
     kmap, frames, _ = setup
     loc = Localizer(kmap)
-    with pytest.raises(ValueError, match="160x120 but the map's camera is 320x240"):
+    with pytest.raises(ValueError, match="160 x 120 pixels but the map's camera is 320 x 240"):
         loc.localize(np.zeros((120, 160), np.uint8))
     with pytest.raises(ValueError, match="min_similarity"):
         Localizer(kmap, min_similarity=float("nan"))

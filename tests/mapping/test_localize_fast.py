@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from kfcore.matching.features import compute_features
-from kfcore.mapping.localize import Localizer, localize_frames, shortlist_recall
+from kfcore.mapping import Localizer, localize_frames, shortlist_recall
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,6 @@
 """Ceiling points (eq. 17-19): wall / furniture points are removed, ceiling points kept."""
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -7,9 +8,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kfcore.camera import Camera
+from kfcore import match
+from kfcore.camera import Camera, compose, motion_from_relative_pose, relative
 from kfcore.matching.ceiling_points import find_ceiling_points, greedy_consistent_set
-from kfcore.sim.synthetic import make_pair
+from kfcore.sim.synthetic import CeilingCanvas, make_pair, render_ceiling_view, texture
 
 CAM = Camera.from_fov(320, 240, ceiling_height=2.5)
 
@@ -118,10 +120,6 @@ def test_minority_ceiling_set_found_among_random_matches():
 # exactly what eq. (18-19) says of points off the ceiling plane.
 
 def _layered_scene():
-    from dataclasses import replace
-
-    from kfcore.sim.synthetic import CeilingCanvas, render_ceiling_view, texture
-
     cam = Camera.from_fov(320, 240, ceiling_height=2.5)
     obj_cam = replace(cam, ceiling_height=1.3)
     k, n = 120.0, 1440
@@ -144,9 +142,6 @@ def _layered_scene():
 
 @pytest.mark.parametrize("delta", [(0.25, 0.15, 12.0), (-0.3, 0.25, 25.0), (0.1, 0.3, 5.0)])
 def test_points_of_a_rendered_lower_layer_are_removed(delta):
-    from kfcore import match
-    from kfcore.camera import compose, motion_from_relative_pose, relative
-
     cam, obj_cam, view = _layered_scene()
     pose_a = (0.0, 0.0, 0.0)
     pose_b = compose(pose_a, (delta[0], delta[1], math.radians(delta[2])))
@@ -180,9 +175,6 @@ def test_points_of_a_rendered_lower_layer_are_removed(delta):
 def test_when_the_lower_layer_dominates_the_larger_set_wins():
     """Documented limitation of eq. (17-19): the *largest* consistent set is kept; when a
     lower plane shows more matches than the ceiling, its points win."""
-    from kfcore import match
-    from kfcore.camera import compose
-
     cam, obj_cam, view = _layered_scene()
     pose_b = compose((0, 0, 0), (0.4, -0.2, math.radians(-20)))
     res = match(view((0, 0, 0))[0], view(pose_b)[0], cam)

@@ -23,8 +23,10 @@ from kfcore.matching.features import _ratio_test, _ratio_test_int
 from kfcore.matching.mismatch import block_thresholds, classify_blocks, mismatch_threshold
 from kfcore.matching.overlap import extract_overlap
 from kfcore.matching.rigid_fit import _kabsch, _result, fit_rigid_robust
-from kfcore.matching.sad import (BlockSearcher, ImageTables, _pick_best, candidate_positions_ok,
-                        search_blocks, window_view)
+from kfcore.matching.sad import BlockSearcher, search_blocks
+from kfcore.matching.sad_fast import _pick_best
+from kfcore.matching.sad_inputs import candidate_positions_ok, window_view
+from kfcore.matching.sad_tables import ImageTables
 from kfcore.matching.similarity import _centred, pearson
 from kfcore.matching.subblocks import block_grid, rebuild_subblocks, searchable_blocks
 from kfcore.sim.synthetic import make_pair

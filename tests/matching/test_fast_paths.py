@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kfcore import MatchParams, compute_features, match
+from kfcore.matching.ceiling_points import _weights, find_ceiling_points, isotropic_offsets
 from kfcore.matching.features import match_features
 from kfcore.matching.match import PreparedMatch, complete_match, prepare_match
 from kfcore.matching.overlap import extract_overlap
@@ -100,8 +101,6 @@ def test_searchable_blocks_match_the_rebuild():
 
 def _reference_ceiling(pa, pb, camera, tolerance_px=3.0, tolerance_rel=0.02, n_seeds=4):
     """The former consensus search: (M, M, 2) tensors, column updates of the greedy keys."""
-    from kfcore.matching.ceiling_points import _weights, isotropic_offsets
-
     def dist(q):
         diff = q[:, None, :] - q[None, :, :]
         return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
@@ -136,8 +135,6 @@ def _reference_ceiling(pa, pb, camera, tolerance_px=3.0, tolerance_rel=0.02, n_s
 @given(m=st.integers(2, 300), share=st.floats(0.0, 0.6), seed=st.integers(0, 2**31 - 1),
        angle=st.floats(-3.1, 3.1))
 def test_ceiling_points_equal_the_former_search(m, share, seed, angle):
-    from kfcore.matching.ceiling_points import find_ceiling_points
-
     cam = make_pair("brick").camera
     rng = np.random.default_rng(seed)
     pa = rng.uniform(0, [320, 240], size=(m, 2))

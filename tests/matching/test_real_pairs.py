@@ -18,6 +18,7 @@ estimate when it is well supported (>= 10 inliers, scale within 5 % of 1).
 import itertools
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -71,8 +72,6 @@ def test_hard_pair_is_reported(table, capsys):
 
 
 def test_hard_pair_agrees_with_an_independent_opencv_estimate(table, real_pairs_dir):
-    import cv2
-
     cv2.setRNGSeed(0)
     a = cv2.imread(str(real_pairs_dir / "pg5.png"), cv2.IMREAD_GRAYSCALE)
     b = cv2.imread(str(real_pairs_dir / "pg6.png"), cv2.IMREAD_GRAYSCALE)

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from kfcore.camera import Camera, wrap_angle
 from kfcore.matching.rigid_fit import fit_rigid, fit_rigid_robust
+from kfcore.sim.synthetic import make_pair
 
 CAM = Camera(fx=310.0, fy=290.0, cx=158.0, cy=121.0, width=320, height=240, ceiling_height=2.7)
 
@@ -33,8 +34,6 @@ def test_noiseless_motion_recovered_exactly(alpha, tx, ty, n, seed):
 
 
 def test_relative_pose_matches_the_synthetic_poses():
-    from kfcore.sim.synthetic import make_pair
-
     pair = make_pair("brick", angle_deg=-22.0, shift_px=(35.0, 18.0))
     rng = np.random.default_rng(1)
     pa = np.column_stack([rng.uniform(0, 320, 30), rng.uniform(0, 240, 30)])

@@ -1,4 +1,4 @@
-"""The SAD subblock-search kernel (kfcore.matching.sad): exact reference, fast path, bad input."""
+"""The SAD subblock search (kfcore.matching.sad and its kernels): exact, fast path, bad input."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-import kfcore.matching.sad as sad_module
-from kfcore.matching.sad import BlockSearch, candidate_positions_ok, search_blocks
+import kfcore.matching.sad_fast as sad_fast
+from kfcore.matching.sad import BlockSearch, search_blocks
+from kfcore.matching.sad_inputs import candidate_positions_ok
 from kfcore.sim.synthetic import make_pair, texture
 
 
@@ -112,13 +113,13 @@ def test_fast_equals_brute_force_exactly(problem, fine_bound_min, blocks_per_chu
     ``blocks_per_chunk`` = 2 splits the blocks into several chunks.
     """
     a, b, origins, block, radius, valid_b = problem
-    saved = sad_module._FINE_BOUND_MIN, sad_module._BLOCKS_PER_CHUNK
-    sad_module._FINE_BOUND_MIN, sad_module._BLOCKS_PER_CHUNK = fine_bound_min, blocks_per_chunk
+    saved = sad_fast._FINE_BOUND_MIN, sad_fast._BLOCKS_PER_CHUNK
+    sad_fast._FINE_BOUND_MIN, sad_fast._BLOCKS_PER_CHUNK = fine_bound_min, blocks_per_chunk
     try:
         result = search_blocks(a, b, origins, block, radius=radius, method="fast",
                                valid_b=valid_b)
     finally:
-        sad_module._FINE_BOUND_MIN, sad_module._BLOCKS_PER_CHUNK = saved
+        sad_fast._FINE_BOUND_MIN, sad_fast._BLOCKS_PER_CHUNK = saved
     assert result.method == "fast"
     _check_against_reference(result, a, b, origins, block, radius, valid_b)
     assert (result.n_exact <= result.n_candidates).all()
@@ -297,3 +298,4 @@ def test_mixed_dtypes_compare_in_float():
                         radius=2, method="full")
     np.testing.assert_array_equal(res.displacement, ref.displacement)
     np.testing.assert_array_equal(res.sad, ref.sad)
+

@@ -6,11 +6,12 @@ import shutil
 
 import pytest
 
+from kfcore import load_map
+from workbench.state import Session
+
 
 @pytest.fixture(scope="session")
 def demo_map(demo):
-    from kfcore.io.store import load_map
-
     return load_map(demo.map_path)
 
 
@@ -24,6 +25,4 @@ def map_copy(demo, tmp_path):
 
 @pytest.fixture
 def session(demo):
-    from workbench.session import Session
-
     return Session.from_path(demo.study, map_path=demo.map_path)

@@ -7,8 +7,8 @@ import json
 import pandas as pd
 import pytest
 
-from kfcore.io.annotations import Annotations
-from workbench.session import AnnotationState, MapState
+from kfcore import Annotations
+from workbench.state import AnnotationState, MapState
 
 
 @pytest.fixture

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import pandas as pd
 import pytest
 
-from kfcore.io.store import load_map
+from kfcore import load_map
+from workbench import demo_data
 from workbench.demo_data import cache_root, demo_folder, ensure_demo
 
 
@@ -16,8 +18,6 @@ def test_demo_is_complete(demo):
     # the map's provenance names the frames where they are now (not a build folder)
     assert kmap.provenance["source_path"] == str((demo.study / "frames").resolve())
     # the first keyframe sits at the true start pose of the study run
-    import pandas as pd
-
     gt = pd.read_csv(demo.study / "frames.csv")
     assert kmap.poses[0, 0] == pytest.approx(gt["x"].iloc[0])
     assert kmap.poses[0, 1] == pytest.approx(gt["y"].iloc[0])
@@ -43,8 +43,6 @@ def test_cache_root_from_the_environment(monkeypatch, tmp_path):
 
 
 def test_interrupted_build_leaves_nothing(monkeypatch, tmp_path):
-    from workbench import demo_data
-
     def boom(*a, **k):
         (a[0] / "study").mkdir()
         raise KeyboardInterrupt

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.frames import FrameStore, open_source
-from workbench.session import LocalizationState, MapState
+from workbench.state import LocalizationState, MapState
 
 
 def test_a_keyframes_own_frame_picks_that_keyframe(session, demo_map):

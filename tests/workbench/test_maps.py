@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import zarr
 
-from workbench.session import MapState
+from workbench.state import MapState
 
 
 @pytest.fixture

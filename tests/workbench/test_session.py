@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
-from workbench.session import PairState, Session
+import kfcore
+from kfcore import load_map
+from workbench import state
+from workbench.frames import FrameStore
+from workbench.state import PairState, Session
 
 
 def test_session_from_simulator_folder(session, demo):
@@ -37,8 +44,6 @@ def test_invalid_parameter_is_a_message_and_changes_nothing(session):
 
 
 def test_session_needs_a_camera(demo):
-    from workbench.frames import FrameStore
-
     fs = FrameStore(lambda i: np.zeros((240, 320), np.uint8), 3)
     with pytest.raises(ValueError, match="Camera"):
         Session(fs, None)
@@ -67,8 +72,6 @@ def test_pair_state_follows_frames_and_parameters(session):
 def test_pair_state_nothing_in_common_gives_zero_and_a_reason(session):
     pair = PairState(session)
     flat = np.full((240, 320), 128, np.uint8)
-    from workbench.frames import FrameStore
-
     s2 = Session(FrameStore(lambda i: flat if i == 0 else session.frame(0), 2), session.camera)
     p2 = PairState(s2)
     assert p2.result.similarity == 0.0 and p2.result.reason
@@ -81,17 +84,24 @@ def test_session_from_map_uses_the_maps_source_and_parameters(demo):
     s = Session.from_map(demo.map_path)
     assert s.map_path == str(demo.map_path)
     assert s.n_frames > 50           # the study frames, found from the map's provenance
-    from kfcore.io.store import load_map
-
     kmap = load_map(demo.map_path)
     assert s.match_params.to_dict() == kmap.params["match"]
 
 
 def test_state_modules_do_not_import_panel():
-    import subprocess
-    import sys
-
-    code = ("import sys, kfcore.cli, kfcore.cli.serve, workbench, workbench.session, "
+    code = ("import sys, kfcore.cli, kfcore.cli.serve, workbench, "
+            "workbench.state, workbench.state.match_params_mirror, "
             "workbench.frames, workbench.demo_data; "
             "assert 'panel' not in sys.modules, 'panel imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_one_cancelled():
+    """The workbench's background work raises kfcore's Cancelled (one definition)."""
+    from pathlib import Path
+
+    from workbench.state import localization, maps
+
+    assert maps.Cancelled is kfcore.Cancelled and localization.Cancelled is kfcore.Cancelled
+    workbench_dir = Path(__file__).resolve().parents[2] / "workbench"
+    assert not [p for p in workbench_dir.rglob("*.py") if "class Cancelled" in p.read_text()]

@@ -6,7 +6,7 @@ import threading
 
 import numpy as np
 
-from workbench.session import StepperState
+from workbench.state import StepperState
 
 
 def test_forward_back_and_replay(session, demo_map):

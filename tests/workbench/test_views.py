@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import panel as pn
 import pytest
+
+from kfcore import Annotations, MatchParams
+from workbench import app as app_module
+from workbench.app import build_app
+from workbench.frames import open_source
+from workbench.state import AnnotationState, MapState
 
 from workbench.views import (AnnotationPanel, KeyframeStepper, MapsPanel, PairInspector,
                              Workbench)
@@ -13,8 +20,6 @@ from workbench.views import (AnnotationPanel, KeyframeStepper, MapsPanel, PairIn
 
 @pytest.fixture
 def workbench(session, demo):
-    from workbench.frames import open_source
-
     info = open_source(demo.localize)
     return Workbench(session=session, localize_frames=info.frames,
                      localize_groundtruth=info.groundtruth)
@@ -40,14 +45,35 @@ def test_pair_inspector_follows_widgets(workbench):
     assert "B = frame 20" in pi.summary.object
     s1 = _S(pi.summary.object)
     assert s1 != s0
-    pi.param_widgets["block_shape"].value = 8
+    pi.param_widgets["block_shape"].value = (8, 8)
     assert workbench.session.match_params.block_shape == (8, 8)
     assert "8x8 px" in pi.details.object
     pi.param_widgets["search_radius"].value = 4
     assert workbench.session.match_params.search_radius == 4
     # a state change shows in the widgets too
     workbench.session.set_match_param("block_shape", (12, 12))
-    assert pi.param_widgets["block_shape"].value == 12
+    assert pi.param_widgets["block_shape"].value == (12, 12)
+
+
+def test_pair_inspector_widgets_are_matchparams_fields(workbench):
+    pi = workbench.pair
+    names = [f.name for f in dataclasses.fields(MatchParams)]
+    assert list(pi.param_widgets) == names
+    for name, widget in pi.param_widgets.items():
+        assert widget.value == getattr(workbench.session.match_params, name), name
+        assert widget.description                       # MatchParams' doc as the tooltip
+    assert list(pi.param_widgets["feature_type"].options.values()) == ["orb", "sift"]
+    assert pi.param_widgets["ratio"].start == 0.0 and pi.param_widgets["ratio"].end == 1.0
+
+
+def test_pair_inspector_search_radius_zero_is_a_radius(workbench):
+    pi = workbench.pair
+    pi.param_widgets["search_radius"].value = 0
+    assert workbench.session.match_params.search_radius == 0
+    assert "SAD radius" in pi.details.object and "exhaustive" not in pi.details.object
+    pi.param_widgets["search_radius"].value = None      # an empty box: the exhaustive search
+    assert workbench.session.match_params.search_radius is None
+    assert "exhaustive" in pi.details.object
 
 
 def test_pair_inspector_bad_value_shows_a_message(workbench):
@@ -55,6 +81,14 @@ def test_pair_inspector_bad_value_shows_a_message(workbench):
     pi.param_widgets["ratio"].value = 0.0                # the engine refuses ratio 0
     assert "ratio" in pi.message.object
     assert workbench.session.match_params.ratio == 0.8
+    assert pi.param_widgets["ratio"].value == 0.8        # the widget shows the kept value
+    pi.param_widgets["block_shape"].value = (1, 1)       # too small a block
+    assert "block_shape" in pi.message.object
+    assert workbench.session.match_params.block_shape == (16, 16)
+    assert pi.param_widgets["block_shape"].value == (16, 16)
+    pi.param_widgets["ratio"].value = 0.7                # a good value clears the message
+    assert workbench.session.match_params.ratio == 0.7
+    assert "ratio" not in pi.message.object
 
 
 def test_stepper_buttons(workbench):
@@ -82,9 +116,6 @@ def test_maps_panel_bad_path_message_keeps_the_map(workbench):
 
 
 def test_annotation_panel_writes_through(session, map_copy):
-    from kfcore.io.annotations import Annotations
-    from workbench.session import AnnotationState, MapState
-
     m = MapState()
     m.open(map_copy)
     ap = AnnotationPanel(state=AnnotationState(m), refresh_ms=0)
@@ -115,8 +146,6 @@ def test_similarity_curves_text(workbench, demo_map):
 
 
 def test_app_with_a_bad_map_opens_the_demo_with_the_message(monkeypatch, demo):
-    from workbench import app as app_module
-
     monkeypatch.setattr(app_module, "ensure_demo", lambda preset=None: demo)
     wb = app_module.build_app("/no/such/map.zarr")
     assert wb.banner.visible and "cannot open /no/such/map.zarr" in wb.banner.object
@@ -125,8 +154,6 @@ def test_app_with_a_bad_map_opens_the_demo_with_the_message(monkeypatch, demo):
 
 
 def test_app_on_a_map(demo):
-    from workbench.app import build_app
-
     wb = build_app(str(demo.map_path))
     assert not wb.banner.visible
     assert wb.maps.path == str(demo.map_path)

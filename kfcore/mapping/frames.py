@@ -1,0 +1,67 @@
+"""Frames as keyframe extraction and localization read them.
+
+:func:`iter_indexed_frames` turns any frame source into ``(index, image)``
+pairs, :func:`as_gray_uint8` makes each image the uint8 gray image a map
+stores, and :func:`single_threaded_opencv` runs OpenCV on one thread so that
+serial, parallel and other-machine runs give identical results.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from kfcore.matching.images import to_gray_float
+
+__all__ = ["as_gray_uint8", "iter_indexed_frames", "single_threaded_opencv"]
+
+
+def as_gray_uint8(image, *, name: str = "frame") -> np.ndarray:
+    """A frame as the uint8 gray image the map stores (features are computed on it).
+
+    Raises ``ValueError`` (from :func:`kfcore.matching.images.to_gray_float`) naming the
+    problem for anything that is not an image.
+    """
+    img = np.asarray(image)
+    if img.ndim == 2 and img.dtype == np.uint8:
+        return np.ascontiguousarray(img)
+    gray = to_gray_float(img, name=name)
+    return np.clip(np.rint(gray), 0, 255).astype(np.uint8)
+
+
+def iter_indexed_frames(source) -> Iterator[tuple[int, np.ndarray]]:
+    """``(index, image)`` pairs from a frame source, a simulator run or an iterable.
+
+    Accepts a :class:`kfcore.io.frame_source.FrameSource` (yields ``(index,
+    image)``), a :class:`kfcore.sim` run (``.frames()`` yielding objects with
+    ``index`` and ``image``), or any iterable of images, of ``(index, image)``
+    pairs or of such objects.
+    """
+    it = source.frames() if hasattr(source, "frames") and callable(source.frames) else source
+    for pos, item in enumerate(it):
+        if isinstance(item, tuple) and len(item) == 2:
+            yield int(item[0]), item[1]
+        elif hasattr(item, "image"):
+            yield int(getattr(item, "index", pos)), item.image
+        else:
+            yield pos, item
+
+
+@contextmanager
+def single_threaded_opencv():
+    """Run OpenCV single-threaded inside the block (restored afterwards).
+
+    Some OpenCV routines split their work over threads and round the last bit
+    differently with another number of threads; extraction and localization
+    run OpenCV on one thread in every process, so that a serial run, a
+    parallel run and a run on another machine give identical results.
+    """
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)

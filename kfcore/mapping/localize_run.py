@@ -1,0 +1,303 @@
+"""Localizing a sequence of frames on a map: :class:`LocalizationRun`, :func:`localize_frames`
+(each frame independently, on ``workers`` processes, same result for any number) and
+:func:`shortlist_recall` (how often the vote shortlist keeps the full comparison's choice).
+
+The per-frame work is :class:`kfcore.mapping.localize.Localizer`.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+import math
+import multiprocessing as mp
+import signal
+from typing import Callable
+
+import cv2
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from kfcore.io.tum import write_tum
+from kfcore.mapping.frames import iter_indexed_frames, single_threaded_opencv
+from kfcore.mapping.localize import FrameLocalization, Localizer
+from kfcore.matching.features import compute_features
+
+__all__ = ["LocalizationRun", "localize_frames", "ShortlistRecall", "shortlist_recall"]
+
+
+@dataclass
+class LocalizationRun:
+    """The localization of a sequence of frames (each independently).
+
+    Attributes
+    ----------
+    frame_index : (N,) int64
+    timestamp : (N,) float64
+        Seconds (from the caller; defaults to the frame index).
+    localized : (N,) bool
+    poses : (N, 3) float64
+        NaN rows where not localized.
+    keyframe : (N,) int64
+        Best keyframe (-1 when nothing matched).
+    similarity : (N,) float64
+        Its ``S``.
+    similarities : (N, K) float64
+        ``S`` against every keyframe (NaN: not compared).
+    n_compared : (N,) int64
+        Keyframes compared per frame (full matches plus those ruled out by the bound).
+    n_searches : (N,) int64
+        Subblock searches run per frame (completed or abandoned part-way).
+    n_full_matches : (N,) int64
+        Keyframes matched to the end per frame (compared minus skipped).
+    fell_back : (N,) bool
+        Shortlist was not enough and every keyframe was compared.
+    reasons : list of str or None
+    min_similarity : float
+    cancelled : bool
+        The run was stopped early (``cancel`` set).
+    n_full_matches, n_searches : (N,) int64 or None
+    localizer_settings : dict or None
+        The :class:`kfcore.mapping.params.LocalizerParams` of the localizer
+        (``to_dict``; None for a localizer without them, e.g. a baseline).
+    """
+
+    frame_index: np.ndarray
+    timestamp: np.ndarray
+    localized: np.ndarray
+    poses: np.ndarray
+    keyframe: np.ndarray
+    similarity: np.ndarray
+    similarities: np.ndarray
+    n_compared: np.ndarray
+    fell_back: np.ndarray
+    reasons: list
+    min_similarity: float
+    cancelled: bool = False
+    n_full_matches: np.ndarray | None = None
+    n_searches: np.ndarray | None = None
+    localizer_settings: dict | None = None
+
+    def __len__(self):
+        return int(self.frame_index.size)
+
+    @property
+    def share_localized(self) -> float:
+        return float(self.localized.mean()) if len(self) else float("nan")
+
+    def to_frame(self):
+        """A pandas DataFrame, one row per frame (the ``--csv`` output)."""
+        return pd.DataFrame({
+            "frame_index": self.frame_index, "timestamp": self.timestamp,
+            "localized": self.localized.astype(int), "x": self.poses[:, 0],
+            "y": self.poses[:, 1], "heading": self.poses[:, 2], "keyframe": self.keyframe,
+            "similarity": self.similarity, "n_compared": self.n_compared,
+            "fell_back": self.fell_back.astype(int),
+            "reason": [r or "" for r in self.reasons],
+        })
+
+    def write_tum(self, path) -> None:
+        """The localized frames as a TUM trajectory (not-localized frames are left out)."""
+        m = self.localized
+        write_tum(path, self.timestamp[m], self.poses[m])
+
+
+# ----------------------------------------------------------------------------- many frames
+_WORKER_LOCALIZER: Localizer | None = None
+
+
+def _pool_init(localizer):  # pragma: no cover - child process
+    global _WORKER_LOCALIZER
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    cv2.setNumThreads(1)
+    _WORKER_LOCALIZER = localizer
+
+
+def _pool_localize(item):  # pragma: no cover - child process
+    idx, img = item
+    return _slim(_WORKER_LOCALIZER.localize(img, frame_index=idx))
+
+
+def _slim(loc: FrameLocalization) -> FrameLocalization:
+    loc.match = None
+    return loc
+
+
+def localize_frames(localizer: Localizer, source, *, timestamps=None, workers: int = 1,
+                    progress: Callable[[int, int | None], None] | None = None, cancel=None,
+                    tqdm_bar: bool = False) -> LocalizationRun:
+    """Localize every frame of a source independently.
+
+    Parameters
+    ----------
+    localizer : Localizer
+    source
+        Frames (see :func:`kfcore.mapping.keyframes.iter_indexed_frames`), streamed.
+    timestamps : callable or mapping or None
+        Timestamp of a frame index (``timestamps[idx]`` / ``timestamps(idx)``);
+        default: the frame index.
+    workers : int
+        Processes (forked, each with a copy of the localizer). The result is
+        the same as with one.
+    progress, cancel, tqdm_bar
+        ``progress(done, total)`` per frame; ``cancel.is_set()`` stops early
+        (``cancelled=True``); a tqdm bar.
+
+    Returns
+    -------
+    LocalizationRun
+    """
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    try:
+        total = len(source)
+    except TypeError:
+        total = None
+    bar = None
+    if tqdm_bar:
+        bar = tqdm(total=total, unit="frame", desc="localize", dynamic_ncols=True)
+
+    def frames():
+        for idx, img in iter_indexed_frames(source):
+            yield idx, localizer.check_frame(img, name=f"frame {idx}")
+
+    out: list[FrameLocalization] = []
+    cancelled = False
+    pool = None
+    try:
+        if workers == 1:
+            it = (_slim(localizer.localize(img, frame_index=idx)) for idx, img in frames())
+        else:
+            pool = mp.get_context("fork").Pool(workers, initializer=_pool_init,
+                                               initargs=(localizer,))
+            it = pool.imap(_pool_localize, frames(), chunksize=4)
+        for loc in it:
+            out.append(loc)
+            if bar is not None:
+                bar.update(1)
+            if progress is not None:
+                progress(len(out), total)
+            if cancel is not None and cancel.is_set():
+                cancelled = True
+                break
+    finally:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        if bar is not None:
+            bar.close()
+    if not out and not cancelled:
+        raise ValueError("the frame source is empty: no frames to localize")
+    settings = getattr(localizer, "settings", None)
+    k = len(localizer.kmap)
+    idx = np.array([l.frame_index for l in out], dtype=np.int64)
+    if timestamps is None:
+        ts = idx.astype(np.float64)
+    elif callable(timestamps):
+        ts = np.array([float(timestamps(int(i))) for i in idx])
+    else:
+        try:
+            ts = np.array([float(timestamps[int(i)]) for i in idx])
+        except (KeyError, IndexError):
+            raise ValueError("the timestamps given do not cover every frame "
+                             f"({len(idx)} frames, last index {int(idx[-1])})") from None
+    poses = np.full((len(out), 3), np.nan)
+    for j, l in enumerate(out):
+        if l.localized:
+            poses[j] = l.pose
+    return LocalizationRun(
+        frame_index=idx, timestamp=ts,
+        localized=np.array([l.localized for l in out], dtype=bool),
+        poses=poses,
+        keyframe=np.array([-1 if l.keyframe is None else l.keyframe for l in out], np.int64),
+        similarity=np.array([l.similarity for l in out], np.float64),
+        similarities=np.stack([l.similarities for l in out]) if out else np.zeros((0, k)),
+        n_compared=np.array([l.compared.size for l in out], np.int64),
+        n_searches=np.array([l.n_searches for l in out], np.int64),
+        n_full_matches=np.array([l.compared.size - (0 if l.skipped is None else l.skipped.size)
+                                 for l in out], np.int64),
+        fell_back=np.array([l.fell_back for l in out], dtype=bool),
+        reasons=[l.reason for l in out], min_similarity=localizer.min_similarity,
+        cancelled=cancelled,
+        localizer_settings=None if settings is None else settings.to_dict())
+
+
+@dataclass
+class ShortlistRecall:
+    """Does the shortlist keep the keyframe the full comparison picks?
+
+    Attributes
+    ----------
+    n_frames : int
+        Frames checked (those the full comparison localizes).
+    n_kept : int
+        Frames whose full-comparison winner is in the shortlist (or whose
+        shortlisted winner has the same ``S``).
+    misses : list of (frame_index, full_best, shortlisted_best)
+    shortlist : int
+    rank_of_best : numpy.ndarray
+        Rank (0 = most votes) of the full winner among the votes, per frame.
+    n_same_choice : int or None
+        Frames on which the localizer as configured (shortlist, bounds,
+        ``max_searches``) picks the full comparison's keyframe with the same
+        ``S`` and the same pose.
+    pose_difference_m : numpy.ndarray or None
+        Per frame checked, the distance between the position the localizer
+        as configured gives and the full comparison's (NaN where the
+        configured localizer does not localize the frame).
+    """
+
+    n_frames: int
+    n_kept: int
+    misses: list
+    shortlist: int
+    rank_of_best: np.ndarray
+    n_same_choice: int | None = None
+    pose_difference_m: np.ndarray | None = None
+
+    @property
+    def recall(self) -> float:
+        return self.n_kept / self.n_frames if self.n_frames else float("nan")
+
+
+def shortlist_recall(localizer: Localizer, source, *, every: int = 1, workers: int = 1,
+                     tqdm_bar: bool = False) -> ShortlistRecall:
+    """Compare the shortlist against the full comparison on frames of a source.
+
+    For every ``every``-th frame, all keyframes are matched (``workers``
+    processes); the frame counts as kept when the shortlist holds a keyframe
+    whose ``S`` equals the full winner's (localized frames only).
+    """
+    if localizer.shortlist is None:
+        raise ValueError("this localizer has no shortlist (shortlist=None)")
+    items = [(i, img) for n, (i, img) in enumerate(iter_indexed_frames(source)) if n % every == 0]
+    full = copy.copy(localizer)
+    full.shortlist = None
+    full.settings = localizer.settings.replace(shortlist=None)
+    run = localize_frames(full, items, workers=workers, tqdm_bar=tqdm_bar)
+    kept, misses, ranks, same, diffs = 0, [], [], 0, []
+    for j, (idx, img) in enumerate(items):
+        if not run.localized[j]:
+            continue
+        sims = run.similarities[j]
+        best = float(run.similarity[j])
+        with single_threaded_opencv():
+            feats = compute_features(localizer.check_frame(img), localizer.params)
+            votes = localizer.votes(feats)
+            fast = localizer.localize(img, frame_index=idx, features=feats)
+        same += int(fast.localized and fast.similarity == best
+                    and np.array_equal(fast.pose, run.poses[j]))
+        diffs.append(float(np.hypot(*(fast.pose[:2] - run.poses[j, :2])))
+                     if fast.localized else math.nan)
+        order = np.argsort(-votes, kind="stable")
+        rank = int(np.flatnonzero(sims[order] >= best)[0])
+        ranks.append(rank)
+        if rank < localizer.shortlist:
+            kept += 1
+        else:
+            short = order[:localizer.shortlist]
+            misses.append((int(idx), int(run.keyframe[j]), int(short[np.nanargmax(sims[short])])))
+    return ShortlistRecall(n_frames=len(ranks), n_kept=kept, misses=misses,
+                           shortlist=localizer.shortlist, rank_of_best=np.array(ranks, np.int64),
+                           n_same_choice=same, pose_difference_m=np.array(diffs, np.float64))

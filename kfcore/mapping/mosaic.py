@@ -1,0 +1,213 @@
+"""The ceiling mosaic of a keyframe map (the paper's Fig. 17) and the map's coverage.
+
+:func:`make_mosaic` draws the keyframes at their global poses into one image
+(:class:`Mosaic`, with its documented world <-> pixel transform);
+:func:`keyframe_footprints` gives each keyframe's ceiling view on the floor
+plan; :func:`frame_coverage` says which study frames overlap some keyframe.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import cv2
+import numpy as np
+
+from kfcore.camera import Camera, rotation
+from kfcore.keyframe_map import KeyframeMap
+
+__all__ = ["Mosaic", "make_mosaic", "keyframe_footprints", "frame_coverage"]
+
+def _image_to_world_matrix(camera: Camera, pose) -> np.ndarray:
+    """3x3 homogeneous map from keyframe pixels (u, v) to world metres (x, y)."""
+    sx, sy = camera.pixels_per_metre
+    to_body = np.array([[1.0 / sx, 0.0, -camera.cx / sx],
+                        [0.0, 1.0 / sy, -camera.cy / sy],
+                        [0.0, 0.0, 1.0]])
+    x, y, h = (float(v) for v in pose)
+    to_world = np.eye(3)
+    to_world[:2, :2] = rotation(h)
+    to_world[:2, 2] = (x, y)
+    return to_world @ to_body
+
+
+def keyframe_footprints(kmap: KeyframeMap) -> np.ndarray:
+    """World corners (K, 4, 2) of each keyframe's ceiling view (metres)."""
+    cam = kmap.camera
+    corners = np.array([[-0.5, -0.5, 1], [cam.width - 0.5, -0.5, 1],
+                        [cam.width - 0.5, cam.height - 0.5, 1], [-0.5, cam.height - 0.5, 1]]).T
+    return np.stack([(_image_to_world_matrix(cam, p) @ corners)[:2].T for p in kmap.poses])
+
+
+@dataclass
+class Mosaic:
+    """Keyframes drawn at their global poses into one image (the paper's Fig. 17).
+
+    Geometry (documented scale and origin)
+    --------------------------------------
+    The mosaic is the ceiling as seen on the floor plan: world ``+x`` points to
+    the right (columns), world ``+y`` points up (rows decrease). Pixel
+    ``(col, row)`` (centre of the pixel, 0-based) is the world point ::
+
+        x = x_min + col * metres_per_pixel
+        y = y_max - row * metres_per_pixel
+
+    so ``extent = (x_min - m/2, x_max + m/2, y_min - m/2, y_max + m/2)`` places
+    the image in a matplotlib plot with ``origin="upper"`` in world metres.
+
+    Attributes
+    ----------
+    image : numpy.ndarray, (H, W) uint8
+        The mosaic (0 where no keyframe sees the ceiling).
+    coverage : numpy.ndarray, (H, W) bool
+        Pixels some keyframe covers.
+    owner : numpy.ndarray, (H, W) int32
+        Keyframe that gave each pixel (-1 where none): the one seeing it
+        closest to its image centre (least wall distortion).
+    metres_per_pixel : float
+    x_min, y_max : float
+        World coordinates of the centre of pixel (0, 0).
+    keyframes : numpy.ndarray
+        Indices of the keyframes drawn.
+    """
+
+    image: np.ndarray
+    coverage: np.ndarray
+    owner: np.ndarray
+    metres_per_pixel: float
+    x_min: float
+    y_max: float
+    keyframes: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.image.shape
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(left, right, bottom, top)`` in metres for ``imshow(..., origin="upper")``."""
+        m = self.metres_per_pixel
+        h, w = self.image.shape
+        return (self.x_min - m / 2, self.x_min + (w - 0.5) * m,
+                self.y_max - (h - 0.5) * m, self.y_max + m / 2)
+
+    def world_to_pixel(self, xy) -> np.ndarray:
+        """World metres ``(..., 2)`` to mosaic pixels ``(col, row)``."""
+        xy = np.asarray(xy, dtype=np.float64)
+        m = self.metres_per_pixel
+        return np.stack([(xy[..., 0] - self.x_min) / m, (self.y_max - xy[..., 1]) / m], axis=-1)
+
+    def pixel_to_world(self, cr) -> np.ndarray:
+        """Mosaic pixels ``(col, row)`` ``(..., 2)`` to world metres."""
+        cr = np.asarray(cr, dtype=np.float64)
+        m = self.metres_per_pixel
+        return np.stack([self.x_min + cr[..., 0] * m, self.y_max - cr[..., 1] * m], axis=-1)
+
+    @property
+    def world_to_pixel_matrix(self) -> np.ndarray:
+        """2x3 affine matrix: ``[col, row] = M @ [x, y, 1]``."""
+        m = self.metres_per_pixel
+        return np.array([[1.0 / m, 0.0, -self.x_min / m], [0.0, -1.0 / m, self.y_max / m]])
+
+
+def make_mosaic(kmap: KeyframeMap, *, metres_per_pixel: float | None = None,
+                max_side: int = 4000, segments=None, margin_m: float = 0.2) -> Mosaic:
+    """Draw the keyframes of a map at their global poses into one image.
+
+    Parameters
+    ----------
+    kmap : KeyframeMap
+    metres_per_pixel : float, optional
+        Mosaic scale. Defaults to the keyframes' own ceiling resolution,
+        ``1 / s`` with ``s = f / (dx * T_z)`` (the mean of the two axes), raised
+        if needed so that neither side exceeds ``max_side`` pixels.
+    max_side : int
+        Largest mosaic side, pixels.
+    segments : iterable of int, optional
+        Segments to draw (default: all; segments of their own frame overlap).
+    margin_m : float
+        Empty border around the keyframes, metres.
+
+    Returns
+    -------
+    Mosaic
+        The image, the coverage and owner maps, and the world <-> pixel transform.
+    """
+    if not isinstance(kmap, KeyframeMap):
+        raise ValueError(f"make_mosaic needs a KeyframeMap, got {type(kmap).__name__}")
+    cam = kmap.camera
+    sel = np.arange(len(kmap))
+    if segments is not None:
+        sel = sel[np.isin(kmap.segments, list(segments))]
+        if sel.size == 0:
+            raise ValueError(f"the map has no keyframes in segments {list(segments)}")
+    if metres_per_pixel is None:
+        sx, sy = cam.pixels_per_metre
+        metres_per_pixel = 2.0 / (sx + sy)
+    if not (isinstance(metres_per_pixel, (int, float)) and math.isfinite(metres_per_pixel)
+            and metres_per_pixel > 0):
+        raise ValueError(f"metres_per_pixel must be a positive number, got {metres_per_pixel!r}")
+    corners = keyframe_footprints(kmap)[sel].reshape(-1, 2)
+    lo = corners.min(0) - margin_m
+    hi = corners.max(0) + margin_m
+    span = hi - lo
+    if isinstance(max_side, bool) or not isinstance(max_side, (int, np.integer)) or max_side < 2:
+        raise ValueError(f"max_side must be an integer >= 2, got {max_side!r}")
+    m = float(max(metres_per_pixel, span.max() / (max_side - 1)))
+    w = int(math.ceil(span[0] / m - 1e-9)) + 1
+    h = int(math.ceil(span[1] / m - 1e-9)) + 1
+    mosaic = Mosaic(image=np.zeros((h, w), np.uint8), coverage=np.zeros((h, w), bool),
+                    owner=np.full((h, w), -1, np.int32), metres_per_pixel=m,
+                    x_min=float(lo[0]), y_max=float(hi[1]), keyframes=sel)
+    # Weight of a keyframe pixel: 1 at the principal point, falling towards the
+    # border (walls and furniture are seen there, distorted).
+    vv, uu = np.mgrid[0:cam.height, 0:cam.width].astype(np.float32)
+    ru = (uu - cam.cx) / (cam.width / 2.0)
+    rv = (vv - cam.cy) / (cam.height / 2.0)
+    weight = (1.0 - np.maximum(np.abs(ru), np.abs(rv)) * 0.999).astype(np.float32) + 1e-3
+    best = np.zeros((h, w), np.float32)
+    w2p = np.vstack([mosaic.world_to_pixel_matrix, [0, 0, 1]])
+    for k in sel:
+        M = (w2p @ _image_to_world_matrix(cam, kmap.poses[k]))[:2]
+        # the image replicates its border (no dark seams); the weight is 0 exactly
+        # outside the keyframe (nearest neighbour), so coverage is the footprint
+        img = cv2.warpAffine(kmap.images[k], M, (w, h), flags=cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_REPLICATE)
+        wk = cv2.warpAffine(weight, M, (w, h), flags=cv2.INTER_NEAREST,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        better = wk > best
+        mosaic.image[better] = img[better]
+        mosaic.owner[better] = k
+        best[better] = wk[better]
+    mosaic.coverage[:] = mosaic.owner >= 0
+    return mosaic
+
+
+def frame_coverage(kmap: KeyframeMap, n_frames: int | None = None) -> np.ndarray:
+    """Which study frames overlap some keyframe, from the extraction windows.
+
+    A frame is covered when it is a keyframe or when some window compared it
+    with a keyframe and found ``S > 0`` (a rigid alignment and matched
+    blocks: a real overlap). Every frame after keyframe ``n`` and up to
+    keyframe ``n + 1`` lies in window ``n``, so this checks them all.
+
+    Parameters
+    ----------
+    kmap : KeyframeMap
+    n_frames : int, optional
+        Study frames (default: the provenance's ``frames_read``).
+
+    Returns
+    -------
+    numpy.ndarray, (n_frames,) bool
+    """
+    if n_frames is None:
+        n_frames = int(kmap.provenance.get("frames_read", 0))
+    covered = np.zeros(int(n_frames), bool)
+    fi = kmap.frame_indices[kmap.frame_indices < n_frames]
+    covered[fi] = True
+    for w in kmap.windows:
+        idx = w.frame_indices[(w.similarity > 0) & (w.frame_indices < n_frames)]
+        covered[idx] = True
+    return covered

@@ -1,0 +1,22 @@
+"""The state of the workbench, in ``param.Parameterized`` classes that never import Panel.
+
+One module per state: :class:`Session` (what the user works on), and one
+state per view hanging off it -- :class:`PairState`, :class:`StepperState`,
+:class:`MapState`, :class:`AnnotationState`, :class:`LocalizationState` --
+plus :class:`MatchParamsMirror` (MatchParams as parameters, for ``pn.Param``).
+Usable and testable headless: set a parameter, read the state.
+"""
+
+from workbench.state.annotations import AnnotationState
+from workbench.state.background import BackgroundWork
+from workbench.state.localization import LocalizationState
+from workbench.state.maps import MapState
+from workbench.state.match_params_mirror import FIELD_NAMES, MatchParamsFields, MatchParamsMirror
+from workbench.state.messages import cannot_message, error_message
+from workbench.state.pair import PairState
+from workbench.state.session import Session
+from workbench.state.stepper import StepperState
+
+__all__ = ["Session", "PairState", "StepperState", "MapState", "AnnotationState",
+           "LocalizationState", "MatchParamsMirror", "MatchParamsFields", "FIELD_NAMES",
+           "BackgroundWork", "error_message", "cannot_message"]

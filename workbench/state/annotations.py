@@ -1,0 +1,131 @@
+"""State of the annotations of the open map store, written item by item (no Panel here)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import param
+
+from kfcore import Annotations
+from workbench.state.maps import MapState
+from workbench.state.messages import error_message
+
+__all__ = ["AnnotationState"]
+
+
+class AnnotationState(param.Parameterized):
+    """The annotations of the open map store, written item by item at once.
+
+    Reads are snapshots (:attr:`labels`, :attr:`decisions`, :attr:`signs`,
+    :attr:`notes`); :meth:`refresh` re-reads the store, so another browser
+    session's work shows up. Each write goes straight to the store through
+    :class:`kfcore.io.annotations.Annotations` (per-item nodes).
+    """
+
+    labels = param.Dict(default={}, doc="keyframe -> region name")
+    decisions = param.Dict(default={}, doc="keyframe -> accepted (True) / rejected (False)")
+    signs = param.List(default=[], doc="named ground-truth signs (dicts)")
+    notes = param.List(default=[], doc="free-text notes (dicts)")
+    message = param.String(default="")
+    ok = param.Boolean(default=True)
+    version = param.Integer(default=0, doc="Bumped on every refresh.")
+    author = param.String(default="", doc="Recorded with every item written.")
+
+    def __init__(self, maps: MapState, **params):
+        """The annotations of ``maps``' open map (re-read whenever another map opens)."""
+        super().__init__(**params)
+        self.maps = maps
+        self._ann = None
+        self._bound_to = None
+        maps.param.watch(lambda *e: self.refresh(), ["path", "version"])
+        self.refresh()
+
+    @property
+    def store(self):
+        """The kfcore Annotations object of the open map (None when no map)."""
+        path = self.maps.path
+        if path is None:
+            return None
+        if self._ann is None or self._bound_to != (path, self.author):
+            self._ann = Annotations(path, author=self.author or None)
+            self._bound_to = (path, self.author)
+        return self._ann
+
+    def refresh(self):
+        """Re-read every annotation from the store."""
+        try:
+            ann = self.store
+            if ann is None:
+                self.param.update(labels={}, decisions={}, signs=[], notes=[],
+                                  version=self.version + 1)
+                return
+            self.param.update(labels=dict(ann.labels()), decisions=dict(ann.decisions()),
+                              signs=list(ann.signs()), notes=list(ann.notes()),
+                              version=self.version + 1)
+        except Exception as exc:
+            self.param.update(message=error_message(exc), ok=False)
+
+    def _write(self, what: str, fn, *args, **kwargs):
+        ann = self.store
+        if ann is None:
+            self.param.update(message="open a map first", ok=False)
+            return None
+        try:
+            out = fn(ann, *args, **kwargs)
+        except Exception as exc:
+            self.param.update(message=error_message(exc), ok=False)
+            return None
+        self.param.update(message=what, ok=True)
+        self.refresh()
+        return out if out is not None else True
+
+    def _call(self, name: str):
+        def fn(ann, *args, **kwargs):
+            return getattr(ann, name)(*args, **kwargs)
+        return fn
+
+    def set_label(self, keyframe: int, region: str):
+        """Label ``keyframe`` with ``region``; an empty region clears its label."""
+        region = (region or "").strip()
+        if not region:
+            return self._write(f"label of keyframe {keyframe} cleared", self._call("clear_label"),
+                               int(keyframe))
+        return self._write(f"keyframe {keyframe} labelled {region!r}", self._call("set_label"),
+                           int(keyframe), region)
+
+    def set_decision(self, keyframe: int, accepted: bool):
+        """Accept (True) or reject (False) ``keyframe``."""
+        word = "accepted" if accepted else "rejected"
+        return self._write(f"keyframe {keyframe} {word}", self._call("set_decision"),
+                           int(keyframe), bool(accepted))
+
+    def add_sign(self, name: str, *, keyframe=None, u=None, v=None, x=None, y=None):
+        """Place the sign ``name`` on a keyframe image (``u, v`` px) or on the map (``x, y`` m)."""
+        where = (f"on keyframe {keyframe} at ({u:.0f}, {v:.0f}) px" if keyframe is not None
+                 and u is not None and v is not None else
+                 f"at ({x:.2f}, {y:.2f}) m" if x is not None and y is not None else "")
+        return self._write(f"sign {name!r} placed {where}".strip(), self._call("add_sign"), name,
+                           keyframe=keyframe, u=u, v=v, x=x, y=y)
+
+    def remove_sign(self, sign_id: str):
+        """Remove the sign ``sign_id``."""
+        return self._write(f"sign {sign_id} removed", self._call("remove_sign"), sign_id)
+
+    def add_note(self, text: str, *, keyframe=None):
+        """Add a free-text note, about ``keyframe`` when given."""
+        return self._write("note added", self._call("add_note"), text, keyframe=keyframe)
+
+    def remove_note(self, note_id: str):
+        """Remove the note ``note_id``."""
+        return self._write(f"note {note_id} removed", self._call("remove_note"), note_id)
+
+    def export(self, path) -> Path | None:
+        """Export to ``path`` (``.csv`` or ``.json``)."""
+        p = Path(str(path)).expanduser()
+        kind = p.suffix.lower()
+        if kind not in (".csv", ".json"):
+            self.param.update(message=f"export to a .csv or .json file, not {p.name!r}", ok=False)
+            return None
+        method = "export_csv" if kind == ".csv" else "export_json"
+        out = self._write(f"exported to {p}", lambda ann: getattr(ann, method)(p))
+        return p if out is not None else None

@@ -1,0 +1,191 @@
+"""State of localization on the open map: a frame against every keyframe, a whole run (no Panel)."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pandas as pd
+import param
+
+from kfcore import Cancelled, Localizer, localize_frames
+from kfcore.mapping import DEFAULT_MIN_SIMILARITY
+from workbench.frames import FrameStore
+from workbench.state.background import BackgroundWork
+from workbench.state.maps import MapState
+from workbench.state.messages import error_message
+from workbench.state.session import Session
+
+__all__ = ["LocalizationState"]
+
+
+class LocalizationState(BackgroundWork, param.Parameterized):
+    """Frames localized on the open map, and the similarity to every keyframe.
+
+    Uses :class:`kfcore.mapping.localize.Localizer` (keyframe features computed once
+    per map). :meth:`update_similarities` compares one frame with *every*
+    keyframe (what localization sees, without the shortlist), so a wrong-room
+    match is visible; :meth:`run` localizes a frame source in a background
+    thread (:func:`kfcore.mapping.localize_run.localize_frames`, each frame independently)
+    and, with ground truth, computes the position error of every frame.
+    """
+
+    frame = param.Integer(default=0, bounds=(0, None), doc="Frame whose similarities are shown.")
+    similarities = param.Parameter(default=None, doc="(K,) S of `frame` against each keyframe.")
+    best_keyframe = param.Integer(default=None, allow_None=True)
+    nearest_keyframe = param.Integer(default=None, allow_None=True,
+                                     doc="Keyframe nearest the frame's true position (with "
+                                         "ground truth).")
+    pose = param.Parameter(default=None, doc="Localized pose of `frame` (None: not localized).")
+    true_pose = param.Parameter(default=None, doc="Ground-truth pose of `frame` (when known).")
+    reason = param.String(default="", doc="Why `frame` is not localized.")
+    trajectory = param.Parameter(default=None,
+                                 doc="pandas.DataFrame, a row per frame: index, x, y, heading, "
+                                     "localized, keyframe, similarity (+ true_x, true_y, "
+                                     "error_m, region, kidnapped with ground truth)")
+    running = param.Boolean(default=False)
+    progress = param.Number(default=0.0, bounds=(0.0, 1.0))
+    message = param.String(default="")
+    min_similarity = param.Number(default=None, allow_None=True,
+                                  doc="Threshold of 'not localized' (None: kfcore's default).")
+
+    def __init__(self, session: Session, maps: MapState, *, frames: FrameStore | None = None,
+                 groundtruth=None, **params):
+        super().__init__(**params)
+        self.session = session
+        self.maps = maps
+        #: the frames localized and compared (default: the session's)
+        self.frames = session.frames if frames is None else frames
+        #: their ground truth (pandas.DataFrame with index, x, y, ...) or None
+        self.groundtruth = (session.groundtruth if frames is None else groundtruth)
+        self._localizer = None
+        self._cancel = threading.Event()
+        self._thread = None
+        #: how to run the refresh after a map / parameter change: ``scheduler(fn)``;
+        #: calls at once by default (a view may defer it to its event loop)
+        self.scheduler = lambda fn: fn()
+        self.param.frame.bounds = (0, max(len(self.frames) - 1, 0))
+        maps.param.watch(self._on_map, ["version"])
+        session.param.watch(self._on_map, ["match_params"])
+        self.param.watch(lambda *e: self.update_similarities(), ["frame"])
+        self.param.watch(self._on_map, ["min_similarity"])
+        self.update_similarities()
+
+    def _on_map(self, *events):
+        self._localizer = None
+        self.trajectory = None
+        self.scheduler(self.update_similarities)
+
+    @property
+    def localizer(self):
+        """The :class:`kfcore.mapping.localize.Localizer` of the open map (built once per map)."""
+        if self.maps.kmap is None:
+            raise ValueError("open a map first")
+        if self._localizer is None:
+            thr = DEFAULT_MIN_SIMILARITY if self.min_similarity is None else self.min_similarity
+            self._localizer = Localizer(self.maps.kmap, self.session.match_params,
+                                        min_similarity=thr)
+        return self._localizer
+
+    def similarity_to_keyframes(self, frame_index: int):
+        """The localization of one frame, compared with every keyframe (no shortlist)."""
+        loc = self.localizer
+        img = self.frames.read(frame_index)
+        feats = (self.session.features(frame_index, loc.params)
+                 if self.frames is self.session.frames else None)
+        return loc.localize(img, frame_index=int(frame_index), shortlist=False, features=feats)
+
+    def _true_pose(self, frame_index: int):
+        gt = self.groundtruth
+        if gt is None or not {"x", "y", "heading"} <= set(gt.columns):
+            return None
+        rows = gt[gt["index"] == frame_index] if "index" in gt.columns else gt.iloc[[frame_index]]
+        if not len(rows):
+            return None
+        return rows[["x", "y", "heading"]].to_numpy(float)[0]
+
+    def _nearest_keyframe(self, true_pose):
+        kmap = self.maps.kmap
+        if true_pose is None or kmap is None:
+            return None
+        return int(np.argmin(np.hypot(*(kmap.poses[:, :2] - true_pose[:2]).T)))
+
+    def update_similarities(self):
+        """Recompute :attr:`similarities` of :attr:`frame` (no map: cleared)."""
+        if self.maps.kmap is None:
+            self.param.update(similarities=None, best_keyframe=None, pose=None, reason="",
+                              nearest_keyframe=None, true_pose=None)
+            return
+        try:
+            res = self.similarity_to_keyframes(self.frame)
+        except Exception as exc:
+            self.param.update(similarities=None, best_keyframe=None, pose=None,
+                              message=error_message(exc))
+            return
+        truth = self._true_pose(self.frame)
+        self.param.update(similarities=np.nan_to_num(res.similarities, nan=0.0),
+                          best_keyframe=res.keyframe, pose=res.pose, reason=res.reason or "",
+                          true_pose=truth, nearest_keyframe=self._nearest_keyframe(truth),
+                          message="")
+
+    # -- a whole run -------------------------------------------------------------
+    def _table(self, run, groundtruth):
+        traj = pd.DataFrame({"index": run.frame_index, "x": run.poses[:, 0], "y": run.poses[:, 1],
+                             "heading": run.poses[:, 2], "localized": run.localized,
+                             "keyframe": run.keyframe, "similarity": run.similarity})
+        if groundtruth is not None and {"x", "y"} <= set(groundtruth.columns):
+            gt = groundtruth.copy()
+            if "index" not in gt.columns:
+                gt["index"] = np.arange(len(gt))
+            keep = ["index", "x", "y"] + [c for c in ("region", "kidnapped") if c in gt.columns]
+            gt = gt[keep].rename(columns={"x": "true_x", "y": "true_y"})
+            traj = traj.merge(gt, on="index", how="left")
+            traj["error_m"] = np.hypot(traj["x"] - traj["true_x"], traj["y"] - traj["true_y"])
+        return traj
+
+    def _run(self, frames, groundtruth, on_done):
+        try:
+            loc = self.localizer
+
+            def source():
+                for i in range(len(frames)):
+                    yield i, frames.read(i)
+
+            def progress(done, total):
+                self.progress = min(1.0, done / max(len(frames), 1))
+
+            run = localize_frames(loc, source(), progress=progress, cancel=self._cancel)
+            if run.cancelled:
+                raise Cancelled()
+            traj = self._table(run, groundtruth)
+            n_loc = int(traj["localized"].sum())
+            msg = f"{n_loc} of {len(traj)} frames localized ({100 * n_loc / max(len(traj), 1):.1f} %)"
+            if "error_m" in traj:
+                err = traj.loc[traj["localized"], "error_m"].to_numpy(float)
+                if len(err):
+                    msg += f", position RMSE {float(np.sqrt(np.mean(err ** 2))):.3f} m"
+            self.param.update(trajectory=traj, message=msg, progress=1.0)
+        except Cancelled:
+            self.message = "localization cancelled"
+        except Exception as exc:
+            self.message = error_message(exc)
+        finally:
+            self.running = False
+            if on_done is not None:
+                on_done()
+
+    def run(self, frames: FrameStore | None = None, *, groundtruth=None, wait: bool = False,
+            on_done=None):
+        """Localize every frame of ``frames`` (default: :attr:`frames`) in a thread."""
+        if self.maps.kmap is None:
+            self.message = "open a map first"
+            return None
+        if self.running:
+            return self._thread
+        frames = frames if frames is not None else self.frames
+        gt = groundtruth if groundtruth is not None else (
+            self.groundtruth if frames is self.frames else None)
+        self._cancel.clear()
+        self.param.update(running=True, progress=0.0, message="localizing...")
+        return self._start_thread(self._run, (frames, gt, on_done), name="kf-localize",
+                                  wait=wait)
