@@ -23,7 +23,10 @@ Workloads
   blocks (what the engine searches) against the cv2 peer, and ``fast`` also on
   all its blocks.
 * ``match``: ``kfcore.match`` on synthetic 320 x 240 and 640 x 480 pairs with
-  the features computed once beforehand (``features_a`` / ``features_b``).
+  the features computed once beforehand (``features_a`` / ``features_b``), and
+  the part of it the trust checks of the fit take
+  (``kfcore.matching.trust.check_fit_trust`` on that match's blocks: ceiling-point
+  spread, per-block correlations of the matched blocks).
 
 Everything runs single-threaded: ``cv2.setNumThreads(1)``; numpy's BLAS is
 not used by these kernels (no matrix products), and the script pins it to one
@@ -315,6 +318,7 @@ def match_timings(repeat: int) -> dict:
         import kfcore
         from kfcore.matching.features import compute_features
         from kfcore.matching.params import MatchParams
+        from kfcore.matching.trust import check_fit_trust
         match = kfcore.match
     except (ImportError, AttributeError) as exc:
         msg = f"kfcore.match is not available yet ({exc}); match timings are null"
@@ -335,6 +339,12 @@ def match_timings(repeat: int) -> dict:
         out[key] = median_ms(lambda: match(pair.frame_a, pair.frame_b, cam, params,
                                            features_a=fa, features_b=fb), repeat)
         out[key.replace("_ms", "_similarity")] = float(res.similarity)
+        out[key.replace("match_", "trust_check_")] = median_ms(lambda: check_fit_trust(
+            res.points_b[res.ceiling.kept], res.blocks, res.overlap.warped_a,
+            res.features_b.image_u8, min_support=params.min_support,
+            support_correlation=params.support_correlation,
+            min_ceiling_spread=params.min_ceiling_spread,
+            min_bunched_support=params.min_bunched_support), repeat)
     return out
 
 
@@ -409,9 +419,11 @@ def main(argv=None) -> int:
         print("Real pairs: " + r["real_note"])
     for key in ("match_320_ms", "match_640_ms"):
         v = r[key]
+        trust = r.get(key.replace("match_", "trust_check_"))
         print(f"{key}: " + ("null (" + r.get("match_note", "") + ")" if v is None
                             else f"{v:.2f} ms (similarity "
-                                 f"{r[key.replace('_ms', '_similarity')]:.1f})"))
+                                 f"{r[key.replace('_ms', '_similarity')]:.1f}; trust checks "
+                                 f"{trust:.3f} ms of it)"))
     return 0
 
 

@@ -22,6 +22,7 @@ command line use kfcore through them (or through a subpackage's ``__all__``).
 
 from kfcore.version import __version__
 from kfcore.parameters import Parameters, field_rule
+from kfcore.yaml_files import YamlFileError, read_yaml
 from kfcore.camera import (
     Camera, compose, motion_from_relative_pose, relative, relative_pose_from_motion,
     rotation, wrap_angle,
@@ -45,7 +46,7 @@ from kfcore.mapping import (
 from kfcore.evaluation import evaluate, evaluate_files
 
 __all__ = [
-    "__version__", "Parameters", "field_rule",
+    "__version__", "Parameters", "field_rule", "read_yaml", "YamlFileError",
     # camera conventions
     "Camera", "compose", "motion_from_relative_pose", "relative", "relative_pose_from_motion",
     "rotation", "wrap_angle",

@@ -50,11 +50,14 @@ from pathlib import Path
 from typing import Mapping
 
 import numpy as np
-import yaml
+
+from kfcore.yaml_files import read_yaml
 
 __all__ = [
     "Camera",
     "CAMERA_FIELDS",
+    "MAX_IMAGE_SIDE",
+    "MAX_CEILING_HEIGHT",
     "rotation",
     "wrap_angle",
     "compose",
@@ -66,6 +69,10 @@ __all__ = [
 
 #: The fields of a camera description, in the order :meth:`Camera.to_dict` writes them.
 CAMERA_FIELDS = ("fx", "fy", "cx", "cy", "width", "height", "ceiling_height")
+#: Largest width or height of a camera's frames, pixels.
+MAX_IMAGE_SIDE = 32768
+#: Highest ceiling above a camera, metres.
+MAX_CEILING_HEIGHT = 100.0
 
 
 def rotation(angle: float) -> np.ndarray:
@@ -151,6 +158,17 @@ class Camera:
         Image size in pixels.
     ceiling_height : float
         ``T_z`` of the paper: height of the ceiling above the camera, metres.
+
+    Raises
+    ------
+    ValueError
+        One line naming the field, for values no real upward-looking camera
+        has: a NaN or infinite value; ``fx``, ``fy`` or ``ceiling_height`` not
+        positive; a width or height that is not a positive integer or is over
+        :data:`MAX_IMAGE_SIDE`; a ceiling over :data:`MAX_CEILING_HEIGHT`
+        metres; a principal point outside the image; ``fx / ceiling_height``
+        (``fy / ceiling_height``), the pixels of one ceiling metre, under one
+        pixel or over the image width (height).
     """
 
     fx: float
@@ -162,18 +180,43 @@ class Camera:
     ceiling_height: float
 
     def __post_init__(self):
+        # one line per refusal, naming the field first (Camera.from_yaml puts the file's line
+        # of that field in front): values that cannot be a real upward-looking camera are
+        # refused here, before they reach the matching (fx = 1e300 used to loop forever there)
         for name in ("fx", "fy", "ceiling_height"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"Camera.{name} must be a positive finite number, got {value!r}")
         for name in ("cx", "cy"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+            if not (_is_number(value) and math.isfinite(value)):
                 raise ValueError(f"Camera.{name} must be a finite number, got {value!r}")
         for name in ("width", "height"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, np.integer)) and value > 0):
+            if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+                    and value > 0):
                 raise ValueError(f"Camera.{name} must be a positive integer, got {value!r}")
+            if value > MAX_IMAGE_SIDE:
+                raise ValueError(f"Camera.{name} is {value} pixels, more than the "
+                                 f"{MAX_IMAGE_SIDE} a frame may have")
+        if self.ceiling_height > MAX_CEILING_HEIGHT:
+            raise ValueError(f"Camera.ceiling_height is {self.ceiling_height:g} m, higher than "
+                             f"any ceiling above a camera (at most {MAX_CEILING_HEIGHT:g} m; "
+                             "it is in metres)")
+        for name, side in (("cx", "width"), ("cy", "height")):
+            value, size = getattr(self, name), getattr(self, side)
+            if not -0.5 <= value <= size - 0.5:
+                raise ValueError(f"Camera.{name} is {value:g}, outside the image (the principal "
+                                 f"point lies within -0.5 .. {size - 0.5:g} for a {side} of "
+                                 f"{size} pixels)")
+        for name, side in (("fx", "width"), ("fy", "height")):
+            per_metre, size = getattr(self, name) / self.ceiling_height, getattr(self, side)
+            if not 1.0 <= per_metre <= size:
+                what = ("less than one pixel" if per_metre < 1.0
+                        else f"more than the image {side} ({size} pixels)")
+                raise ValueError(f"Camera.{name} / ceiling_height is {per_metre:.4g} pixels per "
+                                 f"ceiling metre, {what}: {name} (pixels) or ceiling_height "
+                                 "(metres) is wrong")
 
     # -- construction -----------------------------------------------------
     @classmethod
@@ -188,13 +231,15 @@ class Camera:
 
     @classmethod
     def from_dict(cls, data: Mapping) -> "Camera":
-        """Build from a mapping with the field names; a missing key is named."""
+        """Build from a mapping with the field names; a missing key or a non-number is named.
+
+        Numbers given as text (``"1e2"``) are read; a width or height that is
+        not a whole number is refused (never rounded).
+        """
         missing = [k for k in CAMERA_FIELDS if k not in data]
         if missing:
             raise ValueError(f"camera description is missing {', '.join(missing)}")
-        return cls(fx=float(data["fx"]), fy=float(data["fy"]), cx=float(data["cx"]),
-                   cy=float(data["cy"]), width=int(data["width"]), height=int(data["height"]),
-                   ceiling_height=float(data["ceiling_height"]))
+        return cls(**_field_values(data, "Camera."))
 
     @classmethod
     def from_yaml(cls, path, *, overrides: Mapping | None = None) -> "Camera":
@@ -220,52 +265,42 @@ class Camera:
         FileNotFoundError
             ``path`` does not exist.
         ValueError
-            One line naming the file and the problem: unreadable file, YAML
-            syntax error (with its line and column), not a mapping, missing
+            One line naming the file and the problem, ``file:line: problem``
+            where the line is known: what :func:`kfcore.yaml_files.read_yaml`
+            refuses (a folder, over 1 MiB, not UTF-8, a YAML syntax error,
+            anchors and aliases, duplicate keys), not a mapping, missing
             fields, a value that is not a number, a width or height that is not
             a whole number, or a value the camera refuses (see the class).
         """
         path = Path(os.fspath(path))
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: no such camera file")
-        if path.is_dir():
-            raise ValueError(f"{path}: is a folder, not a camera file")
-        try:
-            text = path.read_text(encoding="utf-8")
-        except UnicodeDecodeError:
-            raise ValueError(f"{path}: not a UTF-8 text file, so not a camera YAML file") from None
-        except OSError as exc:
-            raise ValueError(f"{path}: cannot read the camera file ({exc.strerror})") from None
-        try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid YAML ({_yaml_problem(exc)})") from None
+        doc, lines = read_yaml(path, what="camera file")
+        block = ()
         if isinstance(doc, dict) and "camera" in doc:
-            doc = doc["camera"]       # the camera block of a simulator scene.yaml
+            doc, block = doc["camera"], ("camera",)     # the camera block of a simulator scene.yaml
         if not isinstance(doc, dict):
             raise ValueError(f"{path}: does not describe a camera (expected a mapping with "
                              f"{', '.join(CAMERA_FIELDS)}, at the top level or under 'camera:')")
-        data = {**doc, **(overrides or {})}
+        overrides = dict(overrides or {})
+        data = {**doc, **overrides}
         missing = [k for k in CAMERA_FIELDS if k not in data]
         if missing:
             hint = (" (ceiling_height is the height of the ceiling above the camera, metres)"
                     if "ceiling_height" in missing else "")
             raise ValueError(f"{path}: the camera is missing {', '.join(missing)}{hint}")
-        values = {}
-        for name in CAMERA_FIELDS:
-            value = _number(data[name])
-            if value is None:
-                raise ValueError(f"{path}: {name} must be a number, got {data[name]!r}")
-            if name in ("width", "height"):
-                if not (math.isfinite(value) and value == int(value)):
-                    raise ValueError(f"{path}: {name} must be a whole number of pixels, "
-                                     f"got {data[name]!r}")
-                value = int(value)
-            values[name] = value
+
+        def where(name: str) -> str:
+            line = None if name in overrides else lines.get(block + (name,))
+            return f"{path}:{line}: " if line is not None else f"{path}: "
+
+        try:
+            values = _field_values(data, "")
+        except ValueError as exc:
+            raise ValueError(f"{where(str(exc).split(' ', 1)[0])}{exc}") from None
         try:
             return cls(**values)
         except ValueError as exc:
-            raise ValueError(f"{path}: {str(exc).removeprefix('Camera.')}") from None
+            message = str(exc).removeprefix("Camera.")
+            raise ValueError(f"{where(message.split(' ', 1)[0])}{message}") from None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -358,12 +393,22 @@ class Camera:
         return np.hstack([A, t[:, None]])
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _number(value) -> float | None:
-    """``value`` as a float when it is a number (or text of one, as YAML 1.1 leaves ``1e2``), else None."""
+    """``value`` as a float when it is a number (or text of one, as YAML 1.1 leaves ``1e2``), else None.
+
+    An integer too large for a float is infinite (and then refused as such).
+    """
     if isinstance(value, bool):
         return None
     if isinstance(value, (int, float, np.integer, np.floating)):
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            return math.inf if value > 0 else -math.inf
     if isinstance(value, str):
         try:
             return float(value)
@@ -372,9 +417,17 @@ def _number(value) -> float | None:
     return None
 
 
-def _yaml_problem(exc: yaml.YAMLError) -> str:
-    """A PyYAML error in one line: its problem and where (PyYAML's own text spans several lines)."""
-    problem = getattr(exc, "problem", None) or getattr(exc, "context", None) or type(exc).__name__
-    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
-    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-    return " ".join(f"{problem}{where}".split())
+def _field_values(data: Mapping, prefix: str) -> dict:
+    """The seven camera fields of ``data`` as numbers (``prefix`` starts each message)."""
+    values = {}
+    for name in CAMERA_FIELDS:
+        value = _number(data[name])
+        if value is None:
+            raise ValueError(f"{prefix}{name} must be a number, got {data[name]!r}")
+        if name in ("width", "height"):
+            if not (math.isfinite(value) and value == int(value)):
+                raise ValueError(f"{prefix}{name} must be a whole number of pixels, "
+                                 f"got {data[name]!r}")
+            value = int(value)
+        values[name] = value
+    return values

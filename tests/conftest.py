@@ -45,3 +45,17 @@ from hypothesis import settings as _settings
 _settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
 _settings.register_profile("dev", deadline=None)
 _settings.load_profile("ci" if _os.environ.get("CI") else "dev")
+
+# Hypothesis (6.13x and later) also draws values from the literals of the project's own loaded
+# modules: a derandomized run then tries other examples after any code change, even one that
+# touches no tested path, and which modules a test run happened to import changes them too.
+# CI must run the same examples for the same tests, so the local constants are turned off
+# there (internal API: if it moves, the examples merely depend on the code again).
+if _os.environ.get("CI"):
+    try:
+        from hypothesis.internal.conjecture import providers as _providers
+
+        _empty = _providers._local_constants
+        _providers._get_local_constants = lambda: _empty
+    except (ImportError, AttributeError):  # pragma: no cover - another hypothesis version
+        pass

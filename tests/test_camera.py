@@ -82,6 +82,7 @@ def test_synthetic_pair_motion_matches_warp(angle):
     assert diff.mean() < 8.0
 
 
+@pytest.mark.bad_input
 def test_camera_validation_names_the_field():
     with pytest.raises(ValueError, match="ceiling_height"):
         Camera(fx=100, fy=100, cx=10, cy=10, width=20, height=20, ceiling_height=0)
@@ -144,6 +145,7 @@ def _one_line_error(path, match):
     return message
 
 
+@pytest.mark.bad_input
 def test_from_yaml_missing_key_is_named(tmp_path):
     import yaml
 
@@ -153,6 +155,7 @@ def test_from_yaml_missing_key_is_named(tmp_path):
     assert "fx" not in msg.split("missing")[1]
 
 
+@pytest.mark.bad_input
 def test_from_yaml_syntax_error_is_one_line(tmp_path):
     path = _write(tmp_path / "cam.yaml", "fx: 134.26\nfy: [1, 2\ncx: 3\n")
     _one_line_error(path, "not valid YAML")
@@ -167,6 +170,7 @@ def test_from_yaml_syntax_error_is_one_line(tmp_path):
     ("ceiling_height", "-2.5", "ceiling_height must be a positive"),
     ("fx", ".nan", "fx must be a positive finite"),
 ])
+@pytest.mark.bad_input
 def test_from_yaml_bad_values_are_named(tmp_path, field, value, words):
     lines = [f"{k}: {value if k == field else v}" for k, v in GOOD_CAMERA.items()]
     path = _write(tmp_path / "cam.yaml", "\n".join(lines) + "\n")
@@ -185,10 +189,12 @@ def test_from_yaml_accepts_numbers_pyyaml_reads_as_text(tmp_path):
     ("", "does not describe a camera"),
     ("camera: 3\n", "does not describe a camera"),
 ])
+@pytest.mark.bad_input
 def test_from_yaml_not_a_mapping(tmp_path, text, words):
     _one_line_error(_write(tmp_path / "cam.yaml", text), words)
 
 
+@pytest.mark.bad_input
 def test_from_yaml_missing_or_unreadable_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such camera file") as info:
         Camera.from_yaml(tmp_path / "nope.yaml")
@@ -197,3 +203,114 @@ def test_from_yaml_missing_or_unreadable_file(tmp_path):
     _one_line_error(tmp_path / "folder.yaml", "is a folder")
     (tmp_path / "bin.yaml").write_bytes(b"fx: \xff\xfe\n")
     _one_line_error(tmp_path / "bin.yaml", "not a UTF-8 text file")
+
+
+@pytest.mark.bad_input
+def test_from_yaml_syntax_error_names_file_and_line(tmp_path):
+    path = _write(tmp_path / "cam.yaml", "fx: 134.26\nfy: [1, 2\ncx: 3\n")
+    message = _one_line_error(path, "not valid YAML")
+    assert message.startswith(f"{path}:3: "), message
+
+
+# -- values no real camera has (issue 12, item 5): refused, one line, before any work ------
+IMPOSSIBLE = [
+    ("fx", "1e300", "fx / ceiling_height is 4e+299 pixels per ceiling metre, more than the "
+                    "image width"),
+    ("fx", "0", "fx must be a positive finite number"),
+    ("fx", "-1", "fx must be a positive finite number"),
+    ("fx", ".nan", "fx must be a positive finite number"),
+    ("fy", ".inf", "fy must be a positive finite number"),
+    ("fy", "0.5", "fy / ceiling_height is 0.2 pixels per ceiling metre, less than one pixel"),
+    ("fy", "1000", "more than the image height (240 pixels)"),
+    ("cx", "-5000", "cx is -5000, outside the image"),
+    ("cy", "240", "cy is 240, outside the image"),
+    ("cx", "nan", "cx must be a finite number"),
+    ("width", "320.5", "width must be a whole number of pixels"),
+    ("width", "1e6", "width is 1000000 pixels, more than the 32768"),
+    ("height", "0", "height must be a positive integer"),
+    ("ceiling_height", "0", "ceiling_height must be a positive finite number"),
+    ("ceiling_height", "1e9", "ceiling_height is 1e+09 m, higher than any ceiling"),
+    ("ceiling_height", "1" + "0" * 400, "ceiling_height must be a positive finite number"),
+]
+
+
+@pytest.mark.bad_input
+@pytest.mark.parametrize("field, value, words", IMPOSSIBLE)
+def test_from_yaml_refuses_impossible_values_at_their_line(tmp_path, field, value, words):
+    lines = [f"{k}: {value if k == field else v}" for k, v in GOOD_CAMERA.items()]
+    path = _write(tmp_path / "cam.yaml", "\n".join(lines) + "\n")
+    message = _one_line_error(path, words)
+    assert message.startswith(f"{path}:{list(GOOD_CAMERA).index(field) + 1}: {field}"), message
+
+
+@pytest.mark.bad_input
+@pytest.mark.parametrize("field, value, words", [
+    ("fx", 1e300, "Camera.fx / ceiling_height"), ("fx", float("nan"), "Camera.fx must be"),
+    ("fx", True, "Camera.fx must be"), ("width", True, "Camera.width must be"),
+    ("width", 320.0, "Camera.width must be a positive integer"), ("cx", -5000.0, "outside the image"),
+    ("ceiling_height", 1e9, "higher than any ceiling"), ("ceiling_height", 0.001, "more than the image"),
+])
+def test_constructor_refuses_impossible_values(field, value, words):
+    with pytest.raises(ValueError, match=words.replace("(", r"\(")) as info:
+        Camera(**{**GOOD_CAMERA, field: value})
+    assert "\n" not in str(info.value)
+
+
+@settings(max_examples=60)
+@given(st.floats(1.0, 6000.0), st.floats(0.3, 50.0), st.integers(16, 4096), st.integers(16, 4096),
+       st.floats(0.0, 1.0), st.floats(0.0, 1.0))
+def test_every_camera_accepted_has_a_metre_between_a_pixel_and_the_image(f, tz, w, h, u, v):
+    """Property: the constructor accepts exactly the cameras whose ceiling metre is 1 px .. the image."""
+    fits = 1.0 <= f / tz <= min(w, h)
+    try:
+        cam = Camera(fx=f, fy=f, cx=u * (w - 1), cy=v * (h - 1), width=w, height=h,
+                     ceiling_height=tz)
+    except ValueError as exc:
+        assert not fits, exc
+        assert "pixels per ceiling metre" in str(exc)
+    else:
+        assert fits
+        sx, sy = cam.pixels_per_metre
+        assert 1.0 <= sx <= w and 1.0 <= sy <= h
+
+
+def test_the_cameras_of_the_project_are_accepted():
+    from kfcore.io import ceiling_pairs_camera
+
+    real = ceiling_pairs_camera()
+    assert real.scaled(320, 240).pixels_per_metre[0] == pytest.approx(2425.8 / 2.8 / 4.025)
+    for w, h in ((8, 6), (64, 48), (320, 240), (1280, 960)):
+        Camera.from_fov(w, h)
+
+
+@pytest.mark.bad_input
+def test_from_dict_refuses_what_it_used_to_round_or_crash_on():
+    base = dict(GOOD_CAMERA)
+    with pytest.raises(ValueError, match="Camera.width must be a whole number of pixels, got 320.5"):
+        Camera.from_dict({**base, "width": 320.5})          # was silently 320
+    with pytest.raises(ValueError, match="Camera.fx must be a number, got None"):
+        Camera.from_dict({**base, "fx": None})              # was a TypeError traceback
+    assert Camera.from_dict({**base, "width": "320"}).width == 320
+
+
+@pytest.mark.bad_input
+def test_from_yaml_refuses_an_alias_bomb_and_a_huge_file(tmp_path):
+    lines = ["a0: &a0 [" + ", ".join(["x"] * 9) + "]"]
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 9)]
+    bomb = _write(tmp_path / "bomb.yaml", "\n".join(lines) + "\n" +
+                  "\n".join(f"{k}: {v}" for k, v in GOOD_CAMERA.items()) + "\n")
+    message = _one_line_error(bomb, "aliases")
+    assert message.startswith(f"{bomb}:1: "), message
+    big = _write(tmp_path / "big.yaml", "\n".join(f"{k}: {v}" for k, v in GOOD_CAMERA.items())
+                 + "\n" + "# padding\n" * (2 * 2**20 // 10))
+    _one_line_error(big, "at most 1 MiB")
+
+
+@pytest.mark.bad_input
+def test_from_yaml_override_errors_carry_no_line_of_the_file(tmp_path):
+    import yaml
+
+    path = _write(tmp_path / "cam.yaml", yaml.safe_dump(GOOD_CAMERA))
+    with pytest.raises(ValueError) as info:
+        Camera.from_yaml(path, overrides={"ceiling_height": 0.0})
+    assert str(info.value).startswith(f"{path}: ceiling_height must be"), info.value

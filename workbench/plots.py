@@ -44,16 +44,35 @@ _FRAME_OPTS = dict(xaxis=None, yaxis=None, toolbar=None, default_tools=[], share
                    fontsize={"title": "10pt"})
 
 
+def _frame_sized(plot, element) -> None:
+    """HoloViews hook: a figure sized by its frame needs no sizing mode.
+
+    HoloViews marks a plot given ``frame_width`` / ``frame_height`` as
+    ``sizing_mode="fixed"`` with no ``width`` / ``height`` (those follow from the
+    frame and the axes), which Bokeh's validator reports as W-1005
+    FIXED_SIZING_MODE for every figure of every served session. A Bokeh figure
+    sized by its frame has no sizing mode (``figure(frame_width=...)``): the
+    figure's outer size follows its frame and axes, as before.
+    """
+    fig = plot.state
+    if getattr(fig, "sizing_mode", None) == "fixed" and (fig.width is None or fig.height is None):
+        fig.sizing_mode = None
+
+
+#: options of every plot sized by its frame (see :func:`_frame_sized`)
+_SIZED = dict(hooks=[_frame_sized])
+
+
 def _frame_size(width: int, height: int, target_width: int) -> dict:
     h = int(round(target_width * height / max(width, 1)))
-    return dict(frame_width=int(target_width), frame_height=h)
+    return dict(frame_width=int(target_width), frame_height=h, **_SIZED)
 
 
 def empty_plot(text: str = "nothing to show", *, width: int = 320, height: int = 240):
     """A blank panel with a centred message (e.g. S = 0 and its reason)."""
     return hv.Text(0.5, 0.5, text, fontsize=11).opts(
         xlim=(0, 1), ylim=(0, 1), frame_width=width, frame_height=height, xaxis=None, yaxis=None,
-        toolbar=None, default_tools=[], shared_axes=False)
+        toolbar=None, default_tools=[], shared_axes=False, **_SIZED)
 
 
 def frame_image(image, *, title: str = "", width: int = 320, cmap: str = "gray",
@@ -260,8 +279,9 @@ def similarity_curve_plot(frame_indices, similarity, *, s_max: float, ratio: flo
     for el in layers:   # live views (DynamicMap) follow every window's ranges
         el.opts(framewise=True, axiswise=True)
     return hv.Overlay(layers).opts(
-        hv.opts.Overlay(title=title, frame_width=width, frame_height=height, xlim=xlim,
-                        ylim=(0, ymax), legend_position="top_right", xlabel="source frame",
+        hv.opts.Overlay(title=title, frame_width=width, frame_height=height, **_SIZED,
+                        xlim=xlim, ylim=(0, ymax), legend_position="top_right",
+                        xlabel="source frame",
                         ylabel="similarity S = N_k r", shared_axes=False, toolbar="above",
                         framewise=True))
 
@@ -429,7 +449,7 @@ def _map_opts(overlay, *, title, width, poses, bounds=None, extra_xy=None):
     height = int(round(width * span[1] / span[0]))
     height = int(min(max(height, 200), 900))
     return overlay.opts(hv.opts.Overlay(
-        title=title, frame_width=int(width), frame_height=height,
+        title=title, frame_width=int(width), frame_height=height, **_SIZED,
         xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), xlabel="x (m)", ylabel="y (m)",
         legend_position="top_left", shared_axes=False, toolbar="above",
         legend_opts={"label_text_font_size": "8pt"}))
@@ -519,6 +539,7 @@ def keyframe_similarity_plot(similarities, *, best=None, true_keyframe=None,
     for el in (bars, outline):
         el.opts(framewise=True, axiswise=True)
     return hv.Overlay([bars, outline]).opts(hv.opts.Overlay(
-        title=title, frame_width=width, frame_height=height, xlabel="keyframe", ylabel="S",
+        title=title, frame_width=width, frame_height=height, **_SIZED,
+        xlabel="keyframe", ylabel="S",
         xlim=(-0.6, max(len(s), 1) - 0.4), ylim=(0, ymax), shared_axes=False, toolbar=None,
         framewise=True, show_legend=False))

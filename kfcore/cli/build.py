@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 from kfcore import Camera
-from kfcore.cli import UserError
+from kfcore.cli import UserError, arguments
 from kfcore.io import Input, open_input, save_map
 from kfcore.mapping import build_map
 from kfcore.matching import MatchParams, check_frame_matches_camera
@@ -38,19 +38,19 @@ def add_camera_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group(
         "camera (a YAML file, else a camera.yaml or the simulator's scene.yaml beside the "
         "frames; the flags complete or change it, or alone describe it)")
-    g.add_argument("--camera", metavar="CAMERA.yaml",
+    g.add_argument("--camera", metavar="CAMERA.yaml", type=arguments.existing_file,
                    help="YAML with fx, fy, cx, cy, width, height, ceiling_height (metres above "
                         "the camera), at the top level or under 'camera:' (a simulator "
                         "scene.yaml works)")
-    g.add_argument("--fx", type=float, help="focal length, pixels (columns)")
-    g.add_argument("--fy", type=float, help="focal length, pixels (rows)")
-    g.add_argument("--cx", type=float, help="principal point column, pixels")
-    g.add_argument("--cy", type=float, help="principal point row, pixels")
-    g.add_argument("--width", type=int, help="image width, pixels")
-    g.add_argument("--height", type=int, help="image height, pixels")
-    g.add_argument("--ceiling-height", dest="ceiling_height", type=float,
+    g.add_argument("--fx", type=arguments.positive_float, help="focal length, pixels (columns)")
+    g.add_argument("--fy", type=arguments.positive_float, help="focal length, pixels (rows)")
+    g.add_argument("--cx", type=arguments.finite_float, help="principal point column, pixels")
+    g.add_argument("--cy", type=arguments.finite_float, help="principal point row, pixels")
+    g.add_argument("--width", type=arguments.positive_int, help="image width, pixels")
+    g.add_argument("--height", type=arguments.positive_int, help="image height, pixels")
+    g.add_argument("--ceiling-height", dest="ceiling_height", type=arguments.positive_float,
                    help="ceiling height above the camera (T_z), metres")
-    g.add_argument("--fov", type=float,
+    g.add_argument("--fov", type=arguments.real(1.0, 179.0, low_open=True, high_open=True),
                    help="horizontal field of view, degrees (instead of fx, fy, cx, cy)")
 
 
@@ -156,12 +156,12 @@ def first_pose_of_frames_table(table) -> np.ndarray | None:
         return None
 
 
-def match_params_from_args(args):
-
+def match_params_from_args(args) -> MatchParams:
+    """The :class:`kfcore.matching.MatchParams` of ``--features`` and ``--n-features``."""
     changes = {}
-    if getattr(args, "features", None):
+    if getattr(args, "features", None) is not None:
         changes["feature_type"] = args.features
-    if getattr(args, "n_features", None):
+    if getattr(args, "n_features", None) is not None:
         changes["n_features"] = args.n_features
     return MatchParams(**changes)
 
@@ -174,16 +174,22 @@ def register(subparsers) -> None:
                     "composition, and an atomic write of the zarr map store.")
     p.add_argument("input", metavar="VIDEO_OR_DIR",
                    help="video file, image folder, or a `kf simulate` output folder")
-    p.add_argument("--out", required=True, metavar="MAP.zarr", help="map store to write")
+    p.add_argument("--out", required=True, metavar="MAP.zarr", type=arguments.map_store_output,
+                   help="map store to write (a map store there is replaced)")
     add_camera_arguments(p)
-    p.add_argument("--window", type=int, default=50, help="W: frames compared with each keyframe")
-    p.add_argument("--ratio", type=float, default=0.5, help="next keyframe: last S >= ratio*S_max")
-    p.add_argument("--workers", type=int, default=1, help="processes for the similarities")
-    p.add_argument("--origin", metavar="X,Y,HEADING",
+    p.add_argument("--window", type=arguments.positive_int, default=50,
+                   help="W: frames compared with each keyframe")
+    p.add_argument("--ratio", type=arguments.real(0.0, 1.0, low_open=True), default=0.5,
+                   help="next keyframe: last S >= ratio*S_max, in (0, 1]")
+    p.add_argument("--workers", type=arguments.workers, default=1,
+                   help="processes for the similarities")
+    p.add_argument("--origin", metavar="X,Y,HEADING", type=arguments.pose,
                    help="pose of the first keyframe (default: the first pose of a simulator "
                         "frames.csv beside the frames, else 0,0,0)")
     p.add_argument("--features", choices=("orb", "sift"), help="feature type (default orb)")
-    p.add_argument("--n-features", dest="n_features", type=int, help="keypoints per frame")
+    p.add_argument("--n-features", dest="n_features",
+                   type=arguments.from_rule(MatchParams, "n_features"),
+                   help=f"keypoints per frame (default {MatchParams().n_features})")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -204,7 +210,6 @@ def _command_line(args) -> str:
 
 
 def run(args) -> int:
-
     found = open_command_input(args)
     source, camera, where = found.frames, found.camera, found.camera_source
     first_pose = first_pose_of_frames_table(found.frames_table)

@@ -18,9 +18,9 @@ Output folder::
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
+import shutil
 import socket
 import sys
 import time
@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from kfcore import sim
-from kfcore.cli import UserError, serve
+from kfcore.cli import arguments, serve
 from kfcore.cli.localize import add_localizer_arguments, localizer_settings
 from kfcore.cli.mosaic import write_mosaic_png
 from kfcore.evaluation import (MethodResult, comparison_text, evaluate, read_frames_csv, region_lookup,
@@ -43,35 +43,52 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     p = subparsers.add_parser("demo", help="simulate, build, localize, evaluate, report",
                               description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="kf-demo", metavar="DIR", help="output folder (replaced)")
-    p.add_argument("--preset", default="paper-site",
+    p.add_argument("--out", default="kf-demo", metavar="DIR", type=arguments.output_folder,
+                   help="output folder (its demo files are replaced; a new folder is removed "
+                        "again when the demo fails)")
+    p.add_argument("--preset", default="paper-site", type=arguments.preset_or_scene,
                    help="simulator preset or scene file (default paper-site)")
     p.add_argument("--quick", action="store_true", help="the tiny preset (seconds)")
-    p.add_argument("--workers", type=int, default=2, help="processes (default 2)")
-    p.add_argument("--size", default="320x240", help="frame size WxH")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=arguments.workers, default=2, help="processes (default 2)")
+    p.add_argument("--size", default="320x240", type=arguments.frame_size,
+                   help="frame size WxH (default 320x240)")
+    p.add_argument("--seed", type=arguments.non_negative_int, default=0,
+                   help="seed of the simulator's nuisances (default 0)")
     add_localizer_arguments(p)
-    p.add_argument("--check-shortlist", dest="check_shortlist", type=int, default=0,
+    p.add_argument("--check-shortlist", dest="check_shortlist", type=arguments.non_negative_int,
+                   default=0,
                    metavar="EVERY",
                    help="also compare the shortlist with the full comparison on every "
                         "EVERY-th localization frame (slow; 0 = off)")
-    p.add_argument("--every", type=int, default=1, metavar="N",
+    p.add_argument("--every", type=arguments.positive_int, default=1, metavar="N",
                    help="localize every N-th frame of the localization run only (default 1)")
     p.add_argument("--no-baselines", dest="baselines", action="store_false")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--serve", action="store_true",
                    help="then serve the workbench on the demo map (127.0.0.1; Ctrl-C stops it)")
-    p.add_argument("--port", type=int, default=5006,
+    p.add_argument("--port", type=arguments.port, default=5006,
                    help="with --serve: port (default 5006, or a free one when it is taken)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    out = Path(args.out)
+    new_folder = not out.exists()
+    try:
+        _make_demo(args, out)
+    except BaseException:
+        if new_folder:             # nothing partial is left: the folder did not exist before
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    if args.serve:
+        return _serve(out / "map.zarr", args.port)
+    return 0
+
+
+def _make_demo(args, out: Path) -> None:
+    """Every step of the demo into ``out`` (the flags were checked by the parser)."""
     preset = "tiny" if args.quick else args.preset
     settings = localizer_settings(args)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out} exists and is not a folder")
     progress = not args.no_progress
     say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     timings = {}
@@ -113,8 +130,6 @@ def run(args) -> int:
     gt = read_tum(loc_input.groundtruth_path)
     frames_table = read_frames_csv(loc_input.frames_table_path)
     region_of = region_lookup(scene)
-    if args.every < 1:
-        raise UserError(f"--every must be >= 1, got {args.every}")
     if args.every > 1:
         keep = np.arange(len(gt)) % args.every == 0
         gt = Trajectory(timestamps=gt.timestamps[keep], poses=gt.poses[keep])
@@ -182,7 +197,9 @@ def run(args) -> int:
         "keyframe_share": len(kmap) / n_study, "segments": kmap.n_segments,
         "study_frames_covered": float(covered.mean()),
         "keyframe_pose_error_max_m": float(kf_err.max()),
-        "localize_frames": len(gt), "shortlist": loc.shortlist,
+        "localize_frames": len(gt), "localizer": loc.settings.to_dict(),
+        # the shortlist in effect: None when the map has no more keyframes than the setting
+        "shortlist_in_effect": loc.shortlist,
         "mosaic_m_per_px": mosaic.metres_per_pixel,
         **{k: round(v, 2) for k, v in timings.items()},
     }
@@ -204,9 +221,6 @@ def run(args) -> int:
     print(comparison_text(results))
     print()
     print(f"report: {page}")
-    if args.serve:
-        return _serve(out / "map.zarr", args.port)
-    return 0
 
 
 def _serve(map_path: Path, port: int) -> int:
@@ -217,8 +231,11 @@ def _serve(map_path: Path, port: int) -> int:
         except OSError:
             port = 0  # taken: any free port
     print()
-    return serve.run(argparse.Namespace(map=str(map_path), port=port, address="127.0.0.1",
-                                        preset=None, show=False))
+    # `kf serve MAP --port N` as its own parser reads it (every other flag at its default)
+    parser = arguments.ArgumentParser(prog="kf")
+    serve.register(parser.add_subparsers(dest="command"))
+    return serve.run(parser.parse_args(["serve", str(map_path), "--port", str(port),
+                                        "--address", "127.0.0.1"]))
 
 
 def _empty_trajectory():

@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 import sys
 
-from kfcore.cli import UserError
+from kfcore.cli import UserError, arguments
 from kfcore.evaluation import evaluate_files
 from kfcore.io import find_companion_files
 from kfcore.sim import load_scene
@@ -30,15 +30,17 @@ def register(subparsers) -> None:
                     "first pose (the translation APE of evo_ape without --align).")
     p.add_argument("estimate", metavar="traj.tum")
     p.add_argument("groundtruth", metavar="groundtruth.tum")
-    p.add_argument("--frames", metavar="frames.csv",
+    p.add_argument("--frames", metavar="frames.csv", type=arguments.existing_file,
                    help="regions and kidnap flags per timestamp (default: frames.csv beside "
                         "the ground truth)")
-    p.add_argument("--scene", metavar="scene.yaml",
+    p.add_argument("--scene", metavar="scene.yaml", type=arguments.existing_file,
                    help="scene whose polygons decide the region of an estimate (default: "
                         "scene.yaml beside the ground truth)")
-    p.add_argument("--max-diff", dest="max_diff", type=float, default=0.01,
+    p.add_argument("--max-diff", dest="max_diff", type=arguments.non_negative_float,
+                   default=0.01,
                    help="timestamp association tolerance, seconds")
-    p.add_argument("--kidnap-tolerance", dest="kidnap_tolerance", type=float, default=0.5,
+    p.add_argument("--kidnap-tolerance", dest="kidnap_tolerance",
+                   type=arguments.non_negative_float, default=0.5,
                    help="largest error (m) of a recovered kidnap")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=run)
@@ -53,9 +55,13 @@ def run(args) -> int:
         if not Path(scene_path).is_file():
             raise FileNotFoundError(f"scene file not found: {scene_path}")
         try:
-            scene = load_scene(Path(scene_path))
+            scene = load_scene(Path(scene_path))   # read_yaml: no aliases, at most 1 MiB
         except ValueError as exc:
-            raise UserError(f"cannot read the scene {scene_path}: {exc}") from None
+            # the scene reader's messages start with the file (and its line)
+            message = str(exc)
+            if not message.startswith(str(scene_path)):
+                message = f"cannot read the scene {scene_path}: {message}"
+            raise UserError(message) from None
     ev = evaluate_files(args.estimate, args.groundtruth, frames_path=frames, scene=scene,
                         max_diff=args.max_diff, kidnap_tolerance=args.kidnap_tolerance)
     if ev.overall.n_localized == 0:

@@ -1,4 +1,10 @@
-"""``kf info MAP.zarr``: what a map store holds, without reading its images."""
+"""``kf info MAP.zarr``: what a map store holds, after checking all of it.
+
+The summary comes from :func:`kfcore.io.read_store_info`, which runs the same
+full check as :func:`kfcore.io.load_map` (every file read, every chunk's
+checksum, shapes, records): a store that ``load_map`` refuses, ``kf info``
+refuses with the same one-line message naming the damaged file, and exit 2.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +21,8 @@ def register(subparsers) -> None:
         "info", help="summarise a map store (schema, keyframes, camera, links, annotations)",
         description="Print what a keyframe map store holds: schema version, keyframes and "
                     "segments, camera, parameters, provenance, link quality and annotation "
-                    "counts. Exit 2 with a one-line message when the store is bad.")
+                    "counts. The whole store is checked first, as loading it does: exit 2 "
+                    "with a one-line message naming the damaged file when it is bad.")
     parser.add_argument("map", metavar="MAP.zarr", help="map store folder")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.set_defaults(func=run)

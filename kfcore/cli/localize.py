@@ -1,8 +1,10 @@
 """``kf localize MAP.zarr VIDEO_OR_DIR --out traj.tum [--csv per-frame.csv]``.
 
-Every frame is localized on its own (no state from earlier frames). Frames
-below the similarity threshold are "not localized": left out of the TUM file,
-listed in the CSV with the reason. The frames must come from the map's camera:
+Every frame is localized on its own (no state from earlier frames). Each gets a
+status: "localized", "ambiguous" (another place of the map looks the same from
+there) or "not_localized" (below the similarity threshold). Only localized
+frames go to the TUM file (``--emit-ambiguous`` adds the ambiguous frames' best
+guesses); the CSV lists every frame with its status and evidence. The frames must come from the map's camera:
 a ``--camera`` (or a ``camera.yaml`` or the simulator's ``scene.yaml`` beside
 the frames) that differs from the camera stored in the map is refused.
 """
@@ -11,7 +13,10 @@ from __future__ import annotations
 
 import argparse
 
-from kfcore.cli import UserError
+import os
+from pathlib import Path
+
+from kfcore.cli import UserError, arguments
 from kfcore.cli.build import add_camera_arguments, open_command_input
 from kfcore.io import frame_timestamps, load_map, read_frames_table
 from kfcore.mapping import DEFAULT_MIN_SIMILARITY, Localizer, LocalizerParams, localize_frames
@@ -51,10 +56,11 @@ def timestamps_for(found, args):
 
 def add_localizer_arguments(parser: argparse.ArgumentParser) -> None:
     """``--shortlist`` and ``--max-searches`` (see :class:`kfcore.mapping.LocalizerParams`)."""
-    parser.add_argument("--shortlist", type=int, default=8,
+    parser.add_argument("--shortlist", type=arguments.non_negative_int, default=8,
                         help="keyframes compared per frame, chosen by ORB descriptor votes "
                              "(default 8; 0 = compare every keyframe in full)")
-    parser.add_argument("--max-searches", dest="max_searches", type=int, default=3,
+    parser.add_argument("--max-searches", dest="max_searches", type=arguments.non_negative_int,
+                        default=3,
                         help="subblock searches per frame among the shortlist, in decreasing "
                              "number of ceiling points (default 3; 0 = no limit: the exact "
                              "best S of the shortlist)")
@@ -66,10 +72,6 @@ def localizer_settings(args) -> LocalizerParams:
     Those of :func:`add_localizer_arguments`, and ``--min-similarity`` when the
     command has it (default :data:`kfcore.mapping.DEFAULT_MIN_SIMILARITY`).
     """
-    if args.shortlist < 0:
-        raise UserError(f"--shortlist must be >= 0, got {args.shortlist}")
-    if args.max_searches < 0:
-        raise UserError(f"--max-searches must be >= 0, got {args.max_searches}")
     min_similarity = getattr(args, "min_similarity", None)
     return LocalizerParams(
         min_similarity=DEFAULT_MIN_SIMILARITY if min_similarity is None else min_similarity,
@@ -85,24 +87,43 @@ def register(subparsers) -> None:
     p.add_argument("map", metavar="MAP.zarr")
     p.add_argument("input", metavar="VIDEO_OR_DIR",
                    help="video file, image folder, or a `kf simulate` output folder")
-    p.add_argument("--out", required=True, metavar="traj.tum", help="TUM trajectory to write")
-    p.add_argument("--csv", metavar="per-frame.csv", help="per-frame table (all frames)")
+    p.add_argument("--out", required=True, metavar="traj.tum", type=arguments.output_file(),
+                   help="TUM trajectory to write")
+    p.add_argument("--csv", metavar="per-frame.csv", type=arguments.output_file(),
+                   help="per-frame table (all frames)")
     add_camera_arguments(p)
-    p.add_argument("--min-similarity", dest="min_similarity", type=float, default=None,
+    p.add_argument("--min-similarity", dest="min_similarity", default=None,
+                   type=arguments.from_rule(LocalizerParams, "min_similarity"),
                    help="S below which a frame is not localized (default: "
                         "kfcore.mapping.DEFAULT_MIN_SIMILARITY = 10)")
     add_localizer_arguments(p)
-    p.add_argument("--workers", type=int, default=1, help="processes")
-    p.add_argument("--frames", metavar="frames.csv",
+    p.add_argument("--workers", type=arguments.workers, default=1, help="processes")
+    p.add_argument("--frames", metavar="frames.csv", type=arguments.existing_file,
                    help="timestamps per frame index (default: a frames.csv beside the frames)")
-    p.add_argument("--fps", type=float, default=3.0,
+    p.add_argument("--fps", type=arguments.positive_float, default=3.0,
                    help="frame rate for timestamps when there is no frames.csv")
+    p.add_argument("--emit-ambiguous", dest="emit_ambiguous", action="store_true",
+                   help="also write the best guess of every ambiguous frame to the TUM file "
+                        "(the CSV's status column flags them)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def _write_csv(table, path) -> None:
+    """The per-frame table, written beside and renamed (no half file, no leftover)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        table.to_csv(tmp, index=False, float_format="%.6f")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
+
+def run(args) -> int:
+    if args.csv is not None and Path(args.csv).resolve() == Path(args.out).resolve():
+        raise UserError(f"--csv and --out name the same file ({args.out})")
     kmap = load_map(args.map)
     found = open_command_input(args, camera_required=False)
     source, cam, where = found.frames, found.camera, found.camera_source
@@ -118,11 +139,13 @@ def run(args) -> int:
     loc = Localizer(kmap, settings=settings)
     run_ = localize_frames(loc, source, timestamps=stamps, workers=args.workers,
                            tqdm_bar=not args.no_progress)
-    run_.write_tum(args.out)
+    run_.write_tum(args.out, emit_ambiguous=args.emit_ambiguous)
     if args.csv:
-        run_.to_frame().to_csv(args.csv, index=False, float_format="%.6f")
+        _write_csv(run_.to_frame(emit_ambiguous=args.emit_ambiguous), args.csv)
     n, m = len(run_), int(run_.localized.sum())
-    print(f"{m} of {n} frames localized ({100.0 * m / n:.1f} %), {n - m} not localized; "
-          f"timestamps from {stamps_from} -> {args.out}"
+    n_amb = int(round(run_.share_ambiguous * n))
+    print(f"{m} of {n} frames localized ({100.0 * m / n:.1f} %), {n_amb} ambiguous"
+          + (" (best guesses written)" if args.emit_ambiguous and n_amb else "")
+          + f", {n - m - n_amb} not localized; timestamps from {stamps_from} -> {args.out}"
           + (f", {args.csv}" if args.csv else ""))
     return 0

@@ -23,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 from kfcore import Camera
-from kfcore.cli import UserError
+from kfcore.cli import UserError, arguments
 from kfcore.io import CEILING_FRAMES, ceiling_pairs_camera, find_companion_files
 from kfcore.matching import (MatchParams, check_frame_matches_camera, compute_features, match,
                              read_frame)
@@ -58,23 +58,10 @@ def resolve_camera(camera_path, image_path: Path, shape) -> tuple[Camera, str]:
 
 
 def _params(args):
-    changes = {}
+    changes = {"search_radius": args.radius, "working_width": args.working_width}
     if args.features is not None:
         changes["feature_type"] = args.features
-    if args.radius is not None:
-        changes["search_radius"] = None if args.radius.lower() in ("none", "all") else \
-            _int(args.radius, "--radius")
-    if args.working_width is not None:
-        changes["working_width"] = None if args.working_width.lower() == "none" else \
-            _int(args.working_width, "--working-width")
     return MatchParams(**changes)
-
-
-def _int(text: str, option: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise UserError(f"{option} must be an integer or 'none', got {text!r}") from None
 
 
 # --------------------------------------------------------------------------- kf match
@@ -247,13 +234,19 @@ def _run_pairs(args) -> int:
 # --------------------------------------------------------------------------- registration
 
 def _common(parser):
-    parser.add_argument("--camera", metavar="CAM.yaml",
+    defaults = MatchParams()
+    parser.add_argument("--camera", metavar="CAM.yaml", type=arguments.existing_file,
                         help="camera file (fx, fy, cx, cy, width, height, ceiling_height)")
     parser.add_argument("--features", choices=("orb", "sift"), help="feature type (default orb)")
-    parser.add_argument("--radius", metavar="R",
-                        help="SAD search radius in working pixels, or 'none' for exhaustive")
-    parser.add_argument("--working-width", metavar="W",
-                        help="downsample wider frames to this width (default 640; 'none' = full)")
+    parser.add_argument("--radius", metavar="R", default=defaults.search_radius,
+                        type=arguments.from_rule(MatchParams, "search_radius",
+                                                 none_words=("none", "all")),
+                        help=f"SAD search radius in working pixels (default "
+                             f"{defaults.search_radius}), or 'none' for exhaustive")
+    parser.add_argument("--working-width", metavar="W", default=defaults.working_width,
+                        type=arguments.from_rule(MatchParams, "working_width"),
+                        help=f"downsample wider frames to this width (default "
+                             f"{defaults.working_width}; 'none' = full)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -264,7 +257,8 @@ def register(subparsers) -> None:
     p.add_argument("image_a", metavar="A", help="first frame (image file)")
     p.add_argument("image_b", metavar="B", help="second frame (image file)")
     _common(p)
-    p.add_argument("--report", metavar="OUT.png", help="write a PNG figure of every stage")
+    p.add_argument("--report", metavar="OUT.png", type=arguments.output_file(".png"),
+                   help="write a PNG figure of every stage")
     p.set_defaults(func=_run_match)
 
     q = subparsers.add_parser("pairs", help="similarity table of every pair of images in a folder",

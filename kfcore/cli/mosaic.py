@@ -8,12 +8,13 @@ is at ``x = x_min + col * m``, ``y = y_max - row * m``).
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from kfcore.cli import UserError
+from kfcore.cli import UserError, arguments
 from kfcore.io import load_map
 from kfcore.mapping import make_mosaic
 
@@ -34,22 +35,37 @@ def draw_poses(mosaic, poses, *, color=(0, 0, 255)) -> np.ndarray:
 
 
 def write_mosaic_png(mosaic, path, *, poses=None) -> Path:
-    """PNG (atomically: temp file + rename) and its ``.json`` transform beside."""
+    """PNG and its ``.json`` transform beside, both written beside and renamed.
+
+    Both temporary files are written first, then renamed one after the other;
+    on any error neither is left behind (and an earlier pair stays as it was).
+    """
     path = Path(path)
+    meta_path = path.with_suffix(".json")
+    for target in (path, meta_path):
+        if target.is_dir():
+            raise UserError(f"{target} is a folder; give the name of a file to write")
     img = mosaic.image if poses is None else draw_poses(mosaic, poses)
     ok, buf = cv2.imencode(".png", img)
     if not ok:
         raise UserError(f"could not encode the mosaic as PNG for {path}")
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(buf.tobytes())
-    tmp.replace(path)
     meta = {"metres_per_pixel": mosaic.metres_per_pixel, "x_min": mosaic.x_min,
             "y_max": mosaic.y_max, "width": int(mosaic.image.shape[1]),
             "height": int(mosaic.image.shape[0]), "extent": list(mosaic.extent),
             "world_to_pixel": mosaic.world_to_pixel_matrix.tolist(),
             "convention": "pixel (col, row) centre = world (x_min + col*m, y_max - row*m); "
                           "+x right, +y up"}
-    path.with_suffix(".json").write_text(json.dumps(meta, indent=2))
+    tmp_png = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp_meta = meta_path.with_name(f".{meta_path.name}.tmp-{os.getpid()}")
+    try:
+        tmp_png.write_bytes(buf.tobytes())
+        tmp_meta.write_text(json.dumps(meta, indent=2))
+        os.replace(tmp_png, path)
+        os.replace(tmp_meta, meta_path)
+    finally:
+        for tmp in (tmp_png, tmp_meta):
+            if tmp.exists():
+                tmp.unlink()
     return path
 
 
@@ -57,18 +73,21 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("mosaic", help="draw a map's keyframes into one ceiling image",
                               description=__doc__.splitlines()[0])
     p.add_argument("map", metavar="MAP.zarr")
-    p.add_argument("--out", required=True, metavar="mosaic.png")
-    p.add_argument("--scale", type=float, default=None, metavar="M_PER_PX",
+    p.add_argument("--out", required=True, metavar="mosaic.png",
+                   type=arguments.output_file(".png"),
+                   help="PNG to write (and its transform, the same name with .json)")
+    p.add_argument("--scale", type=arguments.positive_float, default=None, metavar="M_PER_PX",
                    help="metres per mosaic pixel (default: the keyframes' own, 1/s)")
-    p.add_argument("--max-side", dest="max_side", type=int, default=4000)
+    p.add_argument("--max-side", dest="max_side", type=arguments.integer(2), default=4000,
+                   help="largest side, pixels (default 4000; the scale is raised to fit)")
     p.add_argument("--poses", action="store_true", help="draw the keyframe poses")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-
-    if not str(args.out).lower().endswith(".png"):
-        raise UserError(f"--out must be a .png file, got {args.out}")
+    meta_path = Path(args.out).with_suffix(".json")
+    if meta_path.is_dir():
+        raise UserError(f"--out: the transform {meta_path} would replace a folder")
     kmap = load_map(args.map)
     mosaic = make_mosaic(kmap, metres_per_pixel=args.scale, max_side=args.max_side)
     write_mosaic_png(mosaic, args.out, poses=kmap.poses if args.poses else None)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from kfcore.cli import UserError
+from kfcore.cli import UserError, arguments
 from kfcore.sim import Nuisances, list_presets, load_scene, simulate, write_run
 
 __all__ = ["register", "run_command"]
@@ -19,11 +19,15 @@ def register(subparsers) -> None:
                     "scene.yaml, and video.mp4 with --video.",
     )
     p.add_argument("scene", nargs="?", metavar="PRESET_OR_SCENE.yaml",
-                   help="preset name (see --list) or scene file")
-    p.add_argument("--out", metavar="DIR", help="output folder (created)")
-    p.add_argument("--run", default="study", help="run of the scene (default: study)")
-    p.add_argument("--size", default="320x240", help="image size WxH (default: 320x240)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the nuisances (default: 0)")
+                   type=arguments.preset_or_scene, help="preset name (see --list) or scene file")
+    p.add_argument("--out", metavar="DIR", type=arguments.output_folder,
+                   help="output folder (created)")
+    p.add_argument("--run", default="study",
+                   help="run of the scene (default: study; the presets have study, localize)")
+    p.add_argument("--size", default="320x240", type=arguments.frame_size,
+                   help="image size WxH (default: 320x240)")
+    p.add_argument("--seed", type=arguments.non_negative_int, default=0,
+                   help="seed of the nuisances (default: 0)")
     p.add_argument("--video", action="store_true", help="also write video.mp4")
     p.add_argument("--color", action="store_true", help="RGB frames instead of gray")
     p.add_argument("--clean", action="store_true",
@@ -39,15 +43,16 @@ def run_command(args: argparse.Namespace) -> int:
         for name in list_presets():
             scene = load_scene(name)
             runs = ", ".join(f"{r} ({len(simulate(scene, r))} frames)" for r in scene.runs)
-            print(f"{name:12s} {scene.description or scene.name}  runs: {runs}")
+            print(f"{name:16s} {scene.description or scene.name}  runs: {runs}")
         return 0
     if not args.scene:
         raise UserError("give a preset name or a scene file (or --list)")
     if not args.out:
         raise UserError("--out DIR is required")
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
     scene = load_scene(args.scene)
+    if args.run not in scene.runs:
+        raise UserError(f"--run {args.run!r}: the scene {scene.name} has no such run "
+                        f"(its runs: {', '.join(scene.runs)})")
     run = simulate(scene, args.run, size=args.size, seed=args.seed, color=args.color,
                    nuisances=Nuisances() if args.clean else None)
     out = write_run(run, args.out, video=args.video, progress=not args.quiet,

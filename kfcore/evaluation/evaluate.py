@@ -195,6 +195,18 @@ class Evaluation:
         return "\n".join(lines)
 
 
+def _check_one_pose_per_timestamp(estimate: Trajectory, what: str = "the estimate") -> None:
+    """Refuse an estimate with two poses at one timestamp (each would count against the truth)."""
+    stamps = np.asarray(estimate.timestamps, dtype=np.float64)
+    order = np.argsort(stamps, kind="stable")
+    same = np.flatnonzero(np.diff(stamps[order]) == 0)
+    if same.size:
+        first, second = sorted(int(i) for i in order[[same[0], same[0] + 1]])
+        raise ValueError(f"{what} has {same.size} duplicated timestamp(s), e.g. "
+                         f"{stamps[first]:.6f} s at poses {first + 1} and {second + 1}: an "
+                         "estimate has one pose per timestamp")
+
+
 def _stats(name, n_frames, err, wrong):
     if err.size:
         rmse = float(np.sqrt(np.mean(err ** 2)))
@@ -230,9 +242,15 @@ def evaluate(estimate: Trajectory, groundtruth: Trajectory, *, frames=None,
     Returns
     -------
     Evaluation
+
+    Raises
+    ------
+    ValueError
+        An empty ground truth, or an estimate with two poses at one timestamp.
     """
     if len(groundtruth) == 0:
         raise ValueError("the ground truth has no poses")
+    _check_one_pose_per_timestamp(estimate)
     n_gt_all = len(groundtruth)
     true_region_gt = None
     kidnap_flag = np.zeros(n_gt_all, np.int64)
@@ -286,6 +304,7 @@ def evaluate_files(estimate_path, groundtruth_path, *, frames_path=None, scene=N
                    max_diff: float = 0.01, kidnap_tolerance: float = 0.5) -> Evaluation:
     """:func:`evaluate` on files: a TUM estimate, TUM ground truth, optional frames.csv / scene."""
     est = read_tum(estimate_path)
+    _check_one_pose_per_timestamp(est, str(estimate_path))
     gt = read_tum(groundtruth_path)
     frames = read_frames_csv(frames_path) if frames_path is not None else None
     region_of = region_lookup(scene) if scene is not None else None

@@ -1,4 +1,5 @@
-"""Storage and input: the zarr map store, per-item annotations, frame sources, inputs and real data.
+"""Storage and input: the zarr map store, per-item annotations, frame sources, inputs, real data
+(the one YAML reader, :mod:`kfcore.yaml_files`, sits below, beside the camera).
 
 Layer: above :mod:`kfcore.keyframe_map` and :mod:`kfcore.matching.images`; below mapping's
 users (CLI, workbench). :mod:`kfcore.io.store` is the public store module: it gathers the names
@@ -14,7 +15,7 @@ from kfcore.io.atomic_swap import (  # noqa: F401
 )
 from kfcore.io.frame_source import (  # noqa: F401
     FrameSource, VideoFrames, FolderFrames, open_frames,
-    IMAGE_SUFFIXES, natural_key,
+    IMAGE_SUFFIXES, natural_key, decode_image_quietly,
 )
 from kfcore.io.inputs import (  # noqa: F401
     Input, CompanionFiles, open_input, find_companion_files,
@@ -28,10 +29,10 @@ from kfcore.io.realdata import (  # noqa: F401
 from kfcore.io.store_format import (  # noqa: F401
     SCHEMA_NAME, SCHEMA_VERSION, POSE_COMPONENTS, POSE_UNITS,
     ARRAY_LAYOUT, StoreError, holds_zarr_group, resolve_store,
-    read_root_attributes,
+    read_root_attributes, check_store_tree,
 )
 from kfcore.io.store_read import (  # noqa: F401
-    load_map, read_store_info,
+    load_map, read_store_info, verify_store,
 )
 from kfcore.io.store_write import (  # noqa: F401
     save_map,
@@ -44,11 +45,12 @@ __all__ = [
     "Annotations", "ANNOTATION_KINDS", "CSV_COLUMNS", "create_annotations_group", "count_items",
     "copy_items", "merge_items", "replace_directory", "find_leftovers", "clean_leftovers",
     "LEFTOVER_KINDS", "FrameSource", "VideoFrames", "FolderFrames", "open_frames",
-    "IMAGE_SUFFIXES", "natural_key", "Input", "CompanionFiles", "open_input",
+    "IMAGE_SUFFIXES", "natural_key", "decode_image_quietly", "Input", "CompanionFiles", "open_input",
     "find_companion_files", "read_frames_table", "frame_timestamps", "CAMERA_FILE", "SCENE_FILE",
     "GROUNDTRUTH_FILE", "FRAMES_TABLE_FILE", "ceiling_pairs_camera", "CEILING_PAIRS", "CEILING_FRAMES",
     "README_ROTATION_DEG", "default_ceiling_pairs_dir", "SCHEMA_NAME", "SCHEMA_VERSION", "POSE_COMPONENTS",
     "POSE_UNITS", "ARRAY_LAYOUT", "StoreError", "holds_zarr_group", "resolve_store",
     "read_root_attributes", "load_map", "read_store_info", "save_map",
     "Trajectory", "read_tum", "write_tum", "yaw_to_quaternion", "quaternion_to_yaw",
+    "verify_store", "check_store_tree",
 ]

@@ -14,6 +14,13 @@ an item, and no write ever touches another item: two processes annotating
 the same map lose nothing of each other's work. Every record carries its
 ``kind``, ``id``, ``created`` and ``written`` times (ISO 8601 UTC) and an
 optional ``author``.
+
+Every reader validates what it loads: an item whose record is not one the
+writer makes (not JSON, wrong types, an id not in the writer's format, a
+keyframe out of range) is skipped, never returned, and reported by
+:meth:`Annotations.skipped` (and ``to_records()["skipped"]``) as
+``(item path, problem)``, so a shared map cannot put arbitrary values in
+front of a program that shows its annotations.
 """
 
 from __future__ import annotations
@@ -29,7 +36,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 import secrets
 import shutil
-import warnings
 
 import numpy as np
 
@@ -235,6 +241,89 @@ def _text(value, what: str) -> str:
     return value.strip()
 
 
+# -- validation on load: a record as the writer makes it, or the reason it is not ------------
+_ID_PREFIXES = {"signs": "sign", "notes": "note"}
+
+
+def _short(value, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a problem stays one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _record_problem(kind: str, key: str, record, shape) -> str | None:
+    """Why ``record`` (item ``key`` of ``kind``) is not a record the writer makes; None if it is.
+
+    ``shape()`` gives ``(K, height, width)`` of the map's keyframe images
+    (called only when a record has a keyframe or an image position).
+    """
+    if not isinstance(record, dict):
+        return f"the record is not a JSON object (got {type(record).__name__})"
+    expected = kind[:-1]
+    if record.get("kind") != expected:
+        return f"kind is {_short(record.get('kind'))}, not {expected!r}"
+    rid = record.get("id")
+    keyframe = record.get("keyframe")
+    if kind in _ID_PREFIXES:
+        prefix = _ID_PREFIXES[kind]
+        if not isinstance(rid, str) or not re.fullmatch(rf"{prefix}-[0-9a-f]{{1,64}}", rid):
+            return f"id {_short(rid)} is not a {prefix} id (like {prefix}-0123456789abcdef)"
+    if kind not in _ID_PREFIXES or keyframe is not None:
+        if not _is_int(keyframe):
+            return f"keyframe {_short(keyframe)} is not an integer keyframe index"
+        k = shape()[0]
+        if not 0 <= int(keyframe) < k:
+            return f"keyframe {int(keyframe)} is out of range: the map has {k} keyframes"
+    if kind not in _ID_PREFIXES and rid != str(keyframe):
+        return f"id {_short(rid)} is not its keyframe {keyframe} as text"
+    if rid != key:
+        return f"id {_short(rid)} differs from the item's folder name"
+    texts = {"labels": "region", "signs": "name", "notes": "text"}
+    field = texts.get(kind)
+    if field is not None and not (isinstance(record.get(field), str)
+                                  and record[field].strip()):
+        return f"{field} {_short(record.get(field))} is not a non-empty string"
+    if kind == "decisions" and not isinstance(record.get("accepted"), bool):
+        return f"accepted {_short(record.get('accepted'))} is not true or false"
+    if kind == "signs":
+        problem = _place_problem(record, keyframe, shape)
+        if problem:
+            return problem
+    author = record.get("author")
+    if author is not None and not (isinstance(author, str) and author.strip()):
+        return f"author {_short(author)} is not a non-empty string"
+    for stamp in ("created", "written"):
+        if record.get(stamp) is not None and not isinstance(record[stamp], str):
+            return f"{stamp} {_short(record[stamp])} is not a time (ISO 8601 text)"
+    return None
+
+
+def _place_problem(record: dict, keyframe, shape) -> str | None:
+    """Why a sign's place (``u, v`` on ``keyframe``, ``x, y`` on the map) is not valid."""
+    u, v, x, y = (record.get(name) for name in ("u", "v", "x", "y"))
+    if (u is None) != (v is None) or (x is None) != (y is None):
+        return "a sign needs both u and v or neither, and both x and y or neither"
+    if u is None and x is None:
+        return "a sign has no place (neither u, v nor x, y)"
+    try:
+        numbers = [_finite(n, name) for n, name in ((u, "u"), (v, "v"), (x, "x"), (y, "y"))
+                   if n is not None]
+    except ValueError as exc:
+        return str(exc) if len(str(exc)) < 120 else str(exc)[:117] + "..."
+    if u is not None:
+        if keyframe is None:
+            return "a sign with u, v has no keyframe"
+        _k, h, w = shape()
+        u, v = numbers[0], numbers[1]
+        if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
+            return f"(u, v) = ({u:g}, {v:g}) is outside the {w}x{h} keyframe image"
+    return None
+
+
 class Annotations:
     """The annotations of one map store; every change is written at once.
 
@@ -310,24 +399,66 @@ class Annotations:
 
     def _read(self, kind: str, key: str) -> dict | None:
         try:
-            return json.loads((self._kind_dir(kind) / key / "zarr.json").read_bytes())["attributes"]
+            record = json.loads((self._kind_dir(kind) / key / "zarr.json").read_bytes())
         except (FileNotFoundError, NotADirectoryError):
             return None
+        except ValueError:
+            return None  # malformed: replaced by the write that follows
+        record = record.get("attributes") if isinstance(record, dict) else None
+        return record if isinstance(record, dict) else None
 
-    def _items(self, kind: str) -> list[dict]:
-        out = []
-        kind_dir = self._kind_dir(kind)
-        for item in kind_dir.iterdir():
+    def _shape_once(self):
+        """``shape()`` -> the map's ``(K, height, width)``, read at most once."""
+        cache = []
+
+        def shape():
+            if not cache:
+                cache.append(self._map_shape())
+            return cache[0]
+        return shape
+
+    def _load(self, kind: str, shape=None) -> tuple[list[dict], list[tuple[str, str]]]:
+        """The valid records of ``kind`` and the ``(item path, problem)`` of the others.
+
+        An item is skipped (never returned) when its ``zarr.json`` is not JSON or
+        its record is not one the writer makes: wrong types, an id not in the
+        writer's format (or not its folder's name), a keyframe out of range, a
+        sign outside its keyframe image. Item paths are inside the store
+        (``annotations/notes/<id>``).
+        """
+        shape = shape or self._shape_once()
+        records, skipped = [], []
+        for item in sorted(self._kind_dir(kind).iterdir()):
             if item.name.startswith("."):
                 continue
+            where = f"{GROUP}/{kind}/{item.name}"
             try:
-                out.append(json.loads((item / "zarr.json").read_bytes())["attributes"])
+                data = (item / "zarr.json").read_bytes()
             except (FileNotFoundError, NotADirectoryError):
-                continue  # removed while we listed
-            except (ValueError, KeyError, TypeError) as exc:
-                warnings.warn(f"{self.path}: skipping unreadable annotation {kind}/{item.name} "
-                              f"({exc})", stacklevel=3)
-        return out
+                continue  # removed while we listed (or a file: the kind's own zarr.json)
+            except OSError as exc:
+                skipped.append((where, f"unreadable ({exc.strerror or type(exc).__name__})"))
+                continue
+            try:
+                doc = json.loads(data)
+            except ValueError:
+                skipped.append((where, "zarr.json is not a JSON document"))
+                continue
+            record = doc.get("attributes") if isinstance(doc, dict) else None
+            problem = _record_problem(kind, item.name, record, shape)
+            if problem is None:
+                records.append(record)
+            else:
+                skipped.append((where, problem))
+        return records, skipped
+
+    def _items(self, kind: str) -> list[dict]:
+        return self._load(kind)[0]
+
+    def skipped(self) -> list[tuple[str, str]]:
+        """The malformed items every reader skips: ``(item path in the store, problem)``, sorted."""
+        shape = self._shape_once()
+        return sorted(p for kind in ANNOTATION_KINDS for p in self._load(kind, shape)[1])
 
     def _record(self, kind: str, key: str, fields: dict, created: str | None = None) -> dict:
         now = _now()
@@ -455,22 +586,30 @@ class Annotations:
 
     def signs(self) -> list[dict]:
         """All sign records, oldest first."""
-        return sorted(self._items("signs"), key=lambda r: (r.get("created", ""), r["id"]))
+        return sorted(self._items("signs"), key=lambda r: (r.get("created") or "", r["id"]))
 
     def notes(self) -> list[dict]:
         """All note records, oldest first."""
-        return sorted(self._items("notes"), key=lambda r: (r.get("created", ""), r["id"]))
+        return sorted(self._items("notes"), key=lambda r: (r.get("created") or "", r["id"]))
 
     def to_records(self) -> dict:
-        """Every annotation as plain JSON: ``{"labels": [...], "decisions": [...], ...}``."""
+        """Every annotation as plain JSON: ``{"labels": [...], "decisions": [...], ...}``.
+
+        ``"skipped"`` lists the malformed items left out, as ``(item path in the
+        store, problem)`` (see :meth:`skipped`).
+        """
+        shape = self._shape_once()
+        loaded = {kind: self._load(kind, shape) for kind in ANNOTATION_KINDS}
+        by_time = lambda r: (r.get("created") or "", r["id"])  # noqa: E731
         return {
             "schema": "kfmap.annotations",
             "schema_version": ANNOTATIONS_SCHEMA_VERSION,
             "map": str(self.path),
-            "labels": sorted(self._items("labels"), key=lambda r: r["keyframe"]),
-            "decisions": sorted(self._items("decisions"), key=lambda r: r["keyframe"]),
-            "signs": self.signs(),
-            "notes": self.notes(),
+            "labels": sorted(loaded["labels"][0], key=lambda r: r["keyframe"]),
+            "decisions": sorted(loaded["decisions"][0], key=lambda r: r["keyframe"]),
+            "signs": sorted(loaded["signs"][0], key=by_time),
+            "notes": sorted(loaded["notes"][0], key=by_time),
+            "skipped": sorted(p for kind in ANNOTATION_KINDS for p in loaded[kind][1]),
         }
 
     def __len__(self) -> int:

@@ -5,13 +5,14 @@ folder, hidden name ``.NAME.kfmap-tmp-<pid>-<hex>``), fsyncs it, then swaps
 it into place with Linux ``renameat2(RENAME_EXCHANGE)`` (one atomic step) and
 deletes the old one. Where that call is missing (or the environment variable
 ``KFMAP_NO_RENAME_EXCHANGE`` is set) it renames the old tree aside
-(``.NAME.kfmap-aside-...``), renames the new one into place and deletes the
-old one; if a crash falls between the two renames, the complete aside copy is
-what :func:`find_leftovers` finds (the map store reads it, see
-:func:`kfcore.io.store_format.resolve_store`) and :func:`clean_leftovers` puts
-back. A crash, a ``kill -9`` or Ctrl-C at any point leaves either the old or
-the new tree, complete, at the target; leftovers are removed by the next
-:func:`clean_leftovers`.
+(``.NAME.kfmap-aside-...``), renames the new one into place, moves the old
+one on to a trash name (before the carry-over reads it: see
+:func:`_swap_by_two_renames`) and deletes it; if a crash falls between the
+two renames, the complete aside copy is what :func:`find_leftovers` finds
+(the map store reads it, see :func:`kfcore.io.store_format.resolve_store`)
+and :func:`clean_leftovers` puts back. A crash, a ``kill -9`` or Ctrl-C at
+any point leaves either the old or the new tree, complete, at the target;
+leftovers are removed by the next :func:`clean_leftovers`.
 
 Nothing here knows what the directory holds: the map store
 (:mod:`kfcore.io.store_write`) passes its writer and its annotation carry-over
@@ -216,6 +217,37 @@ def _remove_settled(folder: Path, *, settle_s: float = 0.2, tries: int = 25) -> 
             return
 
 
+def _swap_by_two_renames(path: Path, tmp: Path) -> Path:
+    """Put ``tmp`` at ``path`` without ``renameat2``; return where the old tree is now.
+
+    The old tree goes aside (``.NAME.kfmap-aside-...``), the new one into
+    place, and then the old one on to a trash name. That last rename closes a
+    window: while ``path`` is missing, :func:`kfcore.io.store_format.resolve_store`
+    sends readers and annotation writers to the aside copy, and a writer that
+    looked the store up then may land its item there at any later moment, also
+    after the carry-over scanned the copy (and the item would be deleted with
+    it). Every step of a writer names its files by path, so once the copy has
+    left the aside name no write can reach it any more (the writer's next step
+    fails and it writes again, into the new tree at ``path``): the carry-over
+    (``after_swap``) scans it only after that, and sees every item that did
+    reach it.
+    """
+    aside = _hidden(path, "aside")
+    os.rename(path, aside)
+    try:
+        os.rename(tmp, path)
+    except BaseException:
+        os.rename(aside, path)
+        _ACTIVE.discard(aside.name)
+        raise
+    retired = _hidden(path, "trash")
+    try:
+        os.rename(aside, retired)
+    finally:
+        _ACTIVE.discard(aside.name)
+    return retired
+
+
 def replace_directory(path, write: Callable[[Path], None], *,
                       before_swap: Callable[[Path, Path], Any] | None = None,
                       after_swap: Callable[[Path, Path, Any], None] | None = None) -> Path:
@@ -237,7 +269,9 @@ def replace_directory(path, write: Callable[[Path], None], *,
         ``after_swap(old, path, state)``, called when an old tree was
         replaced, once the new tree is in place and before the old one
         (now at ``old``) is deleted: to carry over what reached the old tree
-        meanwhile.
+        meanwhile. By then ``old`` is a name that nothing resolves (not the
+        target, not an aside copy), so nothing written by path reaches the old
+        tree after ``after_swap`` began.
 
     Returns
     -------
@@ -268,13 +302,7 @@ def replace_directory(path, write: Callable[[Path], None], *,
             swapped = True
             old = tmp
         else:
-            old = _hidden(path, "aside")
-            os.rename(path, old)
-            try:
-                os.rename(tmp, path)
-            except BaseException:
-                os.rename(old, path)
-                raise
+            old = _swap_by_two_renames(path, tmp)
             swapped = True
         _fsync_dir(path.parent)
         if after_swap is not None:

@@ -4,6 +4,17 @@
 one frame at a time (the video is never held in memory), knows its length
 when the container does, hashes its input (:meth:`FrameSource.sha256`) for
 the map's provenance and reads single frames at random (:meth:`FrameSource.read`).
+
+Library chatter is kept off the terminal, so that a bad frame is one line
+(the error) and a good one is none: OpenCV's own log (``imread`` and
+``VideoCapture`` warnings) and FFmpeg's (a damaged video's decoder
+messages) are silenced when this module is imported, unless
+``OPENCV_LOG_LEVEL`` / ``OPENCV_FFMPEG_LOGLEVEL`` are set in the
+environment; what libpng, libjpeg or libtiff print on the process's stderr
+while an image is decoded is caught around each decode
+(:func:`decode_image_quietly`) and, when the decode fails, becomes the
+reason in the error (``x.png: not a readable image (libpng error: IDAT: CRC
+error)``).
 """
 
 from __future__ import annotations
@@ -13,6 +24,9 @@ import hashlib
 import os
 from pathlib import Path
 import re
+import sys
+import tempfile
+import threading
 from typing import Iterator
 
 import cv2
@@ -24,10 +38,90 @@ except ImportError:  # pragma: no cover - Pillow comes with matplotlib and sciki
     Image = None
 
 __all__ = ["FrameSource", "VideoFrames", "FolderFrames", "open_frames", "IMAGE_SUFFIXES",
-           "natural_key"]
+           "natural_key", "decode_image_quietly"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 _HASH_BLOCK = 1 << 20
+#: Most characters of caught library messages kept in an error.
+_REASON_CHARS = 200
+
+# FFmpeg reads its level when OpenCV first opens a video: -8 is AV_LOG_QUIET
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+_cv_logging = getattr(getattr(cv2, "utils", None), "logging", None)
+if _cv_logging is not None and "OPENCV_LOG_LEVEL" not in os.environ:
+    _cv_logging.setLogLevel(_cv_logging.LOG_LEVEL_SILENT)
+
+# one decode at a time redirects the process's stderr (file descriptor 2, shared by threads)
+# into one temporary file per process
+_STDERR_LOCK = threading.Lock()
+_CAUGHT = None
+
+
+def _new_process_state() -> None:
+    # a child forked while another thread held the lock would wait for it forever, and it
+    # must not write into its parent's file
+    global _STDERR_LOCK, _CAUGHT
+    _STDERR_LOCK = threading.Lock()
+    _CAUGHT = None
+
+
+if hasattr(os, "register_at_fork"):      # POSIX
+    os.register_at_fork(after_in_child=_new_process_state)
+
+
+def decode_image_quietly(data: np.ndarray, flags: int) -> tuple[np.ndarray | None, str]:
+    """``cv2.imdecode(data, flags)`` with what the image libraries print on stderr caught.
+
+    libpng, libjpeg and libtiff write their warnings and errors (``libpng
+    warning: iCCP: known incorrect sRGB profile``) straight to file
+    descriptor 2; during the decode it points at a temporary file, and
+    whatever landed there is returned instead of shown. Decodes in threads of
+    one process take turns.
+
+    Parameters
+    ----------
+    data : numpy.ndarray
+        The file's bytes (uint8).
+    flags : int
+        ``cv2.IMREAD_*`` flags.
+
+    Returns
+    -------
+    image : numpy.ndarray or None
+        What ``cv2.imdecode`` returned (``None`` when it could not decode).
+    messages : str
+        What was printed during the decode, on one line (``""`` for none).
+    """
+    global _CAUGHT
+    if not data.size:
+        return None, ""
+    with _STDERR_LOCK:
+        try:
+            if _CAUGHT is None:
+                _CAUGHT = tempfile.TemporaryFile(buffering=0)
+            saved = os.dup(2)
+        except OSError:                    # no stderr, or no temporary file: decode as it is
+            return cv2.imdecode(data, flags), ""
+        try:
+            try:
+                sys.stderr.flush()         # what Python already wrote goes where it was meant to
+            except (AttributeError, OSError, ValueError):   # None, or closed
+                pass
+            os.dup2(_CAUGHT.fileno(), 2)
+            try:
+                img = cv2.imdecode(data, flags)
+            finally:
+                os.dup2(saved, 2)
+        finally:
+            os.close(saved)
+        _CAUGHT.seek(0)
+        text = _CAUGHT.read(4 * _REASON_CHARS).decode("utf-8", "replace")
+        _CAUGHT.truncate(0)
+        _CAUGHT.seek(0)
+    messages = "; ".join(line.strip() for line in text.splitlines() if line.strip())
+    if len(messages) > _REASON_CHARS:
+        messages = messages[:_REASON_CHARS - 3].rstrip() + "..."
+    return img, messages
 
 
 def natural_key(name: str):
@@ -185,9 +279,10 @@ class FolderFrames(FrameSource):
             raise ValueError(f"{file}: cannot read the file ({exc.strerror})") from None
         # Frames are used as the camera recorded them: no EXIF rotation.
         flag = (cv2.IMREAD_GRAYSCALE if self.gray else cv2.IMREAD_COLOR) | cv2.IMREAD_IGNORE_ORIENTATION
-        img = cv2.imdecode(data, flag) if data.size else None
+        img, messages = decode_image_quietly(data, flag)
         if img is None:
-            raise ValueError(f"{file}: not a readable image")
+            reason = f" ({messages})" if messages else ""
+            raise ValueError(f"{file}: not a readable image{reason}")
         if not raw and (img.shape[1], img.shape[0]) != self.native_size:
             raise ValueError(f"{file}: image is {img.shape[1]}x{img.shape[0]} but the first image "
                              f"is {self.native_size[0]}x{self.native_size[1]}")

@@ -13,7 +13,9 @@ them (the *companion files*: ``camera.yaml``, ``scene.yaml``,
 The camera is the one given (a :class:`~kfcore.camera.Camera` or a camera
 file), else ``camera.yaml`` beside the frames, else the camera block of the
 simulator's ``scene.yaml`` beside them (:attr:`Input.camera_source` says
-which); every camera file is read by :meth:`kfcore.camera.Camera.from_yaml`.
+which); every camera file is read by :meth:`kfcore.camera.Camera.from_yaml`
+(through :func:`kfcore.yaml_files.read_yaml`: no YAML aliases, at most 1 MiB,
+one-line errors ``file:line: problem``), which refuses values no real camera has.
 A camera whose size is not the frames' is an error
 (:func:`kfcore.matching.images.check_frame_matches_camera`).
 

@@ -18,9 +18,10 @@ __all__ = ["ceiling_pairs_camera", "CEILING_PAIRS", "CEILING_FRAMES", "README_RO
 CEILING_FRAMES = ("pg1", "pg2", "pg3", "pg4", "pg5", "pg6")
 #: the known overlapping pairs (every other pairing is a non-pair)
 CEILING_PAIRS = (("pg1", "pg2"), ("pg3", "pg4"), ("pg5", "pg6"))
-#: approximate rotations the folder's README gives for the pairs, degrees
-#: (the README's sign; see tests/kfcore/test_real_pairs.py for ours)
-README_ROTATION_DEG = {("pg1", "pg2"): 13.0, ("pg3", "pg4"): -18.0, ("pg5", "pg6"): 25.0}
+#: approximate content rotations the folder's README gives for the pairs, degrees (the
+#: README's sign, alpha = -dH; see tests/matching/test_real_pairs.py for ours). The README
+#: gave ~25 deg for pg5/pg6 until it was corrected to ~-6.4 deg, what the engine finds.
+README_ROTATION_DEG = {("pg1", "pg2"): 13.0, ("pg3", "pg4"): -18.0, ("pg5", "pg6"): -6.4}
 
 
 def ceiling_pairs_camera() -> Camera:

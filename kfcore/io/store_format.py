@@ -26,10 +26,16 @@ Every array carries a CRC-32C checksum codec, so a damaged chunk is an error
 and never silently wrong data, and every chunk is written (no implicit fill
 values), so a missing chunk file means a truncated store.
 
+A store holds only its own regular files and folders: a symbolic link (or a
+pipe, a device) anywhere inside it is refused, and so is a folder without its
+``zarr.json`` or a ``zarr.json`` that is not zarr 3 metadata
+(:func:`check_store_tree`).
+
 This module holds what reading and writing share: the schema constants, the
-array layout, :class:`StoreError`, where a store is (:func:`resolve_store`)
-and the check that a folder is a kfmap store this software reads
-(:func:`read_root_attributes`). Reading is :mod:`kfcore.io.store_read`,
+array layout, :class:`StoreError`, where a store is (:func:`resolve_store`),
+the check that a folder is a kfmap store this software reads
+(:func:`read_root_attributes`) and the check of every file and folder in it
+(:func:`check_store_tree`). Reading is :mod:`kfcore.io.store_read`,
 writing :mod:`kfcore.io.store_write`; :mod:`kfcore.io.store` is the public
 module that gathers them.
 """
@@ -37,7 +43,9 @@ module that gathers them.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
+import stat
 
 import numpy as np
 
@@ -53,6 +61,7 @@ __all__ = [
     "holds_zarr_group",
     "resolve_store",
     "read_root_attributes",
+    "check_store_tree",
 ]
 
 #: The ``kfmap`` root attribute of a store: schema name and the newest version this software reads.
@@ -133,6 +142,9 @@ def read_root_attributes(path) -> tuple[Path, dict]:
     if not folder.is_dir():
         raise StoreError(f"{given}: is a file, not a map store (a map is a folder, e.g. MAP.zarr)")
     meta = folder / "zarr.json"
+    if meta.is_symlink():
+        raise StoreError(f"{given}: corrupt map store: zarr.json is a symbolic link (a map store "
+                         "holds only its own files)")
     if not meta.is_file():
         if (folder / ".zgroup").exists() or (folder / ".zarray").exists():
             raise StoreError(f"{given}: is a zarr v2 store; kfmap maps are zarr 3 stores")
@@ -157,3 +169,119 @@ def read_root_attributes(path) -> tuple[Path, dict]:
         raise StoreError(f"{given}: written with map schema version {version}, newer than this "
                          f"software reads ({SCHEMA_VERSION}); upgrade kfmap to read it")
     return folder, attrs
+
+
+def _parse_node(meta: Path, rel: str, given: Path) -> str:
+    """The ``node_type`` of one ``zarr.json``; StoreError naming it when it is not zarr 3 metadata."""
+    def bad(why: str) -> StoreError:
+        return StoreError(f"{given}: corrupt map store: cannot open {rel} ({why})")
+
+    try:
+        doc = json.loads(meta.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise bad(f"not JSON: {' '.join(str(exc).split())[:120]}") from None
+    if not isinstance(doc, dict) or doc.get("zarr_format") != 3:
+        raise bad("not zarr 3 metadata: no zarr_format 3") from None
+    node_type = doc.get("node_type")
+    if node_type not in ("group", "array"):
+        raise bad(f"node_type is {node_type!r}, not 'group' or 'array'")
+    if not isinstance(doc.get("attributes", {}), dict):
+        raise bad("its attributes are not a mapping")
+    return node_type
+
+
+def _check_entry(entry: os.DirEntry, rel: str, given: Path) -> str:
+    """``"dir"`` or ``"file"``; StoreError for a symbolic link or anything else."""
+    if entry.is_symlink():
+        raise StoreError(f"{given}: corrupt map store: {rel} is a symbolic link (a map store "
+                         "holds only its own files)")
+    mode = entry.stat(follow_symlinks=False).st_mode
+    if stat.S_ISDIR(mode):
+        return "dir"
+    if stat.S_ISREG(mode):
+        return "file"
+    raise StoreError(f"{given}: corrupt map store: {rel} is not a regular file or folder")
+
+
+def _entries(folder: Path) -> list[os.DirEntry]:
+    try:
+        with os.scandir(folder) as it:
+            return sorted(it, key=lambda e: e.name)
+    except FileNotFoundError:  # an annotation item removed while we walked
+        return []
+
+
+def _check_array_files(folder: Path, rel: str, given: Path) -> None:
+    """Below an array: only regular files and folders (chunk keys may be nested)."""
+    for entry in _entries(folder):
+        if entry.name.startswith("."):
+            continue
+        sub = f"{rel}/{entry.name}"
+        try:
+            if _check_entry(entry, sub, given) == "dir":
+                _check_array_files(Path(entry.path), sub, given)
+        except FileNotFoundError:
+            continue
+
+
+def check_store_tree(folder, given=None) -> dict[str, str]:
+    """Check every file and folder of a store; return its zarr nodes.
+
+    Every folder (but those below an array, where chunk keys may nest) must
+    hold a ``zarr.json`` that is zarr 3 metadata, and nothing in the store may
+    be a symbolic link, a pipe or a device. Hidden entries (``.name``: an
+    annotation write in progress) are not looked into, but may not be links.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The store folder (see :func:`resolve_store`).
+    given : str or os.PathLike, optional
+        The path the user named, for messages (default ``folder``).
+
+    Returns
+    -------
+    dict
+        ``{relative folder: "group" or "array"}`` for every node (``""`` is
+        the root).
+
+    Raises
+    ------
+    StoreError
+        Naming the file or folder, relative to the store, and what is wrong.
+    """
+    folder = Path(folder)
+    given = folder if given is None else Path(given)
+    nodes: dict[str, str] = {}
+    todo = [(folder, "")]
+    while todo:
+        here, rel = todo.pop()
+        prefix = f"{rel}/" if rel else ""
+        subdirs, has_meta = [], False
+        for entry in _entries(here):
+            sub = prefix + entry.name
+            try:
+                kind = _check_entry(entry, sub, given)
+            except FileNotFoundError:
+                continue
+            if entry.name.startswith("."):
+                continue
+            if kind == "dir":
+                subdirs.append((Path(entry.path), sub))
+            elif entry.name == "zarr.json":
+                has_meta = True
+        if not has_meta:
+            if not here.exists():  # removed while we walked (an annotation item)
+                continue
+            raise StoreError(f"{given}: truncated map store: {prefix}zarr.json is missing "
+                             f"({rel or 'the root'} is a folder without zarr metadata)")
+        try:
+            nodes[rel] = _parse_node(here / "zarr.json", prefix + "zarr.json", given)
+        except FileNotFoundError:
+            continue
+        for sub_folder, sub in subdirs:
+            if nodes[rel] == "array":
+                _check_array_files(sub_folder, sub, given)
+            else:
+                todo.append((sub_folder, sub))
+    return nodes

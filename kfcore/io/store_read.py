@@ -1,9 +1,18 @@
-"""Reading a map store: :func:`load_map` (the whole map, checked) and :func:`read_store_info`.
+"""Reading a map store: :func:`load_map` (the whole map, checked), :func:`verify_store` and
+:func:`read_store_info`.
 
-Every problem is a :class:`kfcore.io.store_format.StoreError` naming the path
-and what is wrong: not a store, foreign, newer version, truncated (missing
-arrays or chunks), inconsistent shapes or records, corrupt (unreadable
-metadata or chunks). The layout is in :mod:`kfcore.io.store_format`.
+All three run the same full check, so whatever :func:`load_map` refuses,
+``kf info`` refuses too: the root metadata (:func:`kfcore.io.store_format.read_root_attributes`),
+every file and folder of the store (:func:`kfcore.io.store_format.check_store_tree`: no
+symbolic links, every ``zarr.json`` zarr 3 metadata), every array of the layout (dtype,
+dimensions, shapes that agree), every chunk file present and read (its CRC-32C checksum), and
+the records (window offsets and reasons, link endpoints, :meth:`KeyframeMap.validate`).
+
+Every problem is a :class:`kfcore.io.store_format.StoreError` naming the path the user gave,
+the file or array that is wrong (relative to the store) and what is wrong: not a store,
+foreign, newer version, truncated (missing metadata, arrays or chunks), inconsistent shapes
+or records, corrupt (unreadable metadata or chunks, links). The layout is in
+:mod:`kfcore.io.store_format`.
 """
 
 from __future__ import annotations
@@ -17,10 +26,22 @@ import zarr
 
 from kfcore.camera import Camera
 from kfcore.io.annotations import count_items
-from kfcore.io.store_format import ARRAY_LAYOUT, StoreError, read_root_attributes
+from kfcore.io.store_format import (ARRAY_LAYOUT, StoreError, check_store_tree,
+                                    read_root_attributes)
 from kfcore.keyframe_map import KeyframeMap, MapLink, SimilarityWindow
 
-__all__ = ["load_map", "read_store_info"]
+__all__ = ["load_map", "verify_store", "read_store_info"]
+
+#: The groups of the layout (besides the root and ``annotations``).
+_GROUPS = sorted({group for group, _name in ARRAY_LAYOUT})
+
+
+def _reason(exc: BaseException) -> str:
+    """What went wrong inside zarr, in a few words on one line."""
+    text = " ".join(str(exc).split())
+    if "checksum" in text.lower():
+        return "CRC-32C checksum mismatch: the file is damaged"
+    return (text[:160] + "...") if len(text) > 160 else (text or type(exc).__name__)
 
 
 def _open_group(folder: Path, given: Path):
@@ -29,7 +50,25 @@ def _open_group(folder: Path, given: Path):
             warnings.simplefilter("ignore")
             return zarr.open_group(str(folder), mode="r")
     except Exception as exc:  # zarr raises many kinds of errors on broken metadata
-        raise StoreError(f"{given}: corrupt map store: cannot open it with zarr ({exc})") from None
+        raise StoreError(f"{given}: corrupt map store: cannot open it with zarr "
+                         f"({_reason(exc)})") from None
+
+
+def _check_nodes(nodes: dict, given: Path) -> None:
+    """The groups of the layout are groups, its arrays arrays (when they are there)."""
+    for group in _GROUPS:
+        if nodes.get(group, "group") != "group":
+            raise StoreError(f"{given}: corrupt map store: {group}/zarr.json describes an array, "
+                             "not the group it must be")
+    for group, name in ARRAY_LAYOUT:
+        key = f"{group}/{name}"
+        if nodes.get(key, "array") != "array":
+            raise StoreError(f"{given}: corrupt map store: {key}/zarr.json describes a group, "
+                             "not an array")
+    for rel, node_type in sorted(nodes.items()):
+        if (rel == "annotations" or rel.startswith("annotations/")) and node_type != "group":
+            raise StoreError(f"{given}: corrupt map store: {rel}/zarr.json describes an array; "
+                             "annotations and their items are groups")
 
 
 def _get_arrays(root, given: Path) -> dict:
@@ -44,15 +83,16 @@ def _get_arrays(root, given: Path) -> dict:
             missing.append(key)
             continue
         except Exception as exc:
-            raise StoreError(f"{given}: corrupt map store: cannot open {key} ({exc})") from None
+            raise StoreError(f"{given}: corrupt map store: cannot open {key}/zarr.json "
+                             f"({_reason(exc)})") from None
         if not isinstance(arr, zarr.Array):
             raise StoreError(f"{given}: corrupt map store: {key} is a group, not an array")
         if np.dtype(arr.dtype) != np.dtype(dtype):
             raise StoreError(f"{given}: corrupt map store: {key} has dtype {arr.dtype}, "
-                             f"expected {np.dtype(dtype)}")
+                             f"expected {np.dtype(dtype)} ({key}/zarr.json)")
         if arr.ndim != len(dims):
             raise StoreError(f"{given}: corrupt map store: {key} has {arr.ndim} dimensions, "
-                             f"expected {len(dims)} {dims}")
+                             f"expected {len(dims)} {dims} ({key}/zarr.json)")
         found[key] = arr
     if missing:
         raise StoreError(f"{given}: truncated map store: missing {', '.join(missing)}")
@@ -85,33 +125,139 @@ def _check_shapes(arrays: dict, camera: Camera, given: Path) -> None:
                              f"expected {want}")
 
 
-def _check_chunks(arrays: dict, given: Path) -> None:
+def _chunk_files(arr) -> list[tuple[tuple[int, ...], str]]:
+    """``(chunk coordinates, chunk key)`` of every chunk of an array."""
+    return [(coords, arr.metadata.encode_chunk_key(coords))
+            for coords in np.ndindex(*arr.cdata_shape)]
+
+
+def _check_chunks(arrays: dict, folder: Path, given: Path) -> None:
+    """Every chunk file is there: the store writes every chunk, so a missing one is truncation."""
     for key, arr in arrays.items():
         try:
-            have, want = arr.nchunks_initialized, arr.nchunks
+            chunks = _chunk_files(arr)
         except Exception as exc:
             raise StoreError(f"{given}: corrupt map store: cannot list the chunks of {key} "
-                             f"({exc})") from None
-        if have < want:
-            raise StoreError(f"{given}: truncated map store: {key} has {have} of its {want} chunks")
+                             f"({_reason(exc)})") from None
+        missing = [name for _coords, name in chunks if not (folder / key / name).is_file()]
+        if missing:
+            raise StoreError(f"{given}: truncated map store: {key} has {len(chunks) - len(missing)} "
+                             f"of its {len(chunks)} chunks: {key}/{missing[0]} is missing")
 
 
-def _read(arrays: dict, key: str, given: Path, index=slice(None)) -> np.ndarray:
-    try:
-        return np.asarray(arrays[key][index])
-    except Exception as exc:
-        raise StoreError(f"{given}: corrupt map store: cannot read {key} ({exc})") from None
+def _read_array(arr, key: str, given: Path, *, progress: bool = False) -> np.ndarray:
+    """The whole array, read chunk by chunk so that a damaged chunk file is named."""
+    out = np.empty(arr.shape, dtype=arr.dtype)
+    chunks = _chunk_files(arr)
+    for coords, name in tqdm(chunks, desc="reading map", unit="kf", leave=False,
+                             disable=not progress):
+        region = tuple(slice(c * n, min((c + 1) * n, size))
+                       for c, n, size in zip(coords, arr.chunks, arr.shape))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                out[region] = arr[region]
+        except Exception as exc:  # checksum, decompression, size: all mean a damaged file
+            raise StoreError(f"{given}: corrupt map store: cannot read {key}/{name} "
+                             f"({_reason(exc)})") from None
+    return out
 
 
 def _camera_from(attrs: dict, given: Path) -> Camera:
     try:
         return Camera.from_dict(attrs.get("camera") or {})
     except (TypeError, ValueError) as exc:
-        raise StoreError(f"{given}: corrupt map store: bad camera attribute ({exc})") from None
+        raise StoreError(f"{given}: corrupt map store: bad camera attribute in zarr.json "
+                         f"({exc})") from None
+
+
+def _mapping_attribute(attrs: dict, name: str, given: Path) -> dict:
+    value = attrs.get(name, {})
+    if not isinstance(value, dict):
+        raise StoreError(f"{given}: corrupt map store: the {name!r} attribute in zarr.json is a "
+                         f"{type(value).__name__}, not a mapping")
+    return value
+
+
+def _categories(arr, given: Path) -> list[str]:
+    categories = arr.attrs.get("categories")
+    if categories is None:
+        raise StoreError(f"{given}: corrupt map store: windows/reason_code has no 'categories' "
+                         "attribute (windows/reason_code/zarr.json)")
+    if not isinstance(categories, list) or not all(isinstance(c, str) for c in categories):
+        raise StoreError(f"{given}: corrupt map store: the 'categories' of windows/reason_code "
+                         "are not a list of reason strings (windows/reason_code/zarr.json)")
+    return categories
+
+
+def _check_links(data: dict, k: int, given: Path) -> None:
+    for end in ("src", "dst"):
+        ends = data[f"links/{end}"]
+        bad = np.flatnonzero((ends < 0) | (ends >= k))
+        if bad.size:
+            j = int(bad[0])
+            raise StoreError(f"{given}: inconsistent map store: links/{end}[{j}] = {int(ends[j])} "
+                             f"is not a keyframe (the map has {k}: 0..{k - 1})")
+
+
+def _windows(data: dict, categories: list[str], given: Path) -> list[SimilarityWindow]:
+    offsets = data["windows/offsets"]
+    n_samples = data["windows/frame_index"].shape[0]
+    if offsets[0] != 0 or offsets[-1] != n_samples or (np.diff(offsets) < 0).any():
+        raise StoreError(f"{given}: inconsistent map store: windows/offsets do not split the "
+                         f"{n_samples} window samples (first {int(offsets[0])}, last "
+                         f"{int(offsets[-1])})")
+    windows = []
+    for j in range(len(offsets) - 1):
+        code = int(data["windows/reason_code"][j])
+        if not 0 <= code < len(categories):
+            raise StoreError(f"{given}: corrupt map store: windows/reason_code[{j}] = {code} is "
+                             f"not one of the {len(categories)} categories")
+        a, b = int(offsets[j]), int(offsets[j + 1])
+        chosen = int(data["windows/chosen_frame"][j])
+        windows.append(SimilarityWindow(
+            keyframe=int(data["windows/keyframe"][j]), frame_indices=data["windows/frame_index"][a:b],
+            similarity=data["windows/similarity"][a:b], s_max=float(data["windows/s_max"][j]),
+            chosen_frame=None if chosen < 0 else chosen, reason=str(categories[code])))
+    return windows
+
+
+def _read_checked(path, *, progress: bool = False) -> tuple[Path, dict, KeyframeMap]:
+    """The whole check of a store; ``(folder read, root attributes, the map)``."""
+    given = Path(path)
+    folder, attrs = read_root_attributes(given)
+    _check_nodes(check_store_tree(folder, given), given)
+    camera = _camera_from(attrs, given)
+    params = _mapping_attribute(attrs, "params", given)
+    provenance = _mapping_attribute(attrs, "provenance", given)
+    root = _open_group(folder, given)
+    arrays = _get_arrays(root, given)
+    _check_shapes(arrays, camera, given)
+    _check_chunks(arrays, folder, given)
+    categories = _categories(arrays["windows/reason_code"], given)
+    data = {key: _read_array(arr, key, given, progress=progress and key == "keyframes/image")
+            for key, arr in arrays.items()}
+    k = data["keyframes/image"].shape[0]
+    _check_links(data, k, given)
+    links = [MapLink(src=int(s), dst=int(d), relative_pose=rp, n_points=int(n), residual_px=float(r),
+                     similarity=float(sim))
+             for s, d, rp, n, r, sim in zip(data["links/src"], data["links/dst"],
+                                            data["links/relative_pose"], data["links/n_points"],
+                                            data["links/residual_px"], data["links/similarity"])]
+    kmap = KeyframeMap(camera=camera, images=data["keyframes/image"],
+                       frame_indices=data["keyframes/frame_index"], poses=data["keyframes/pose"],
+                       segments=data["keyframes/segment"], links=links,
+                       windows=_windows(data, categories, given), params=params,
+                       provenance=provenance)
+    try:
+        kmap.validate()
+    except ValueError as exc:
+        raise StoreError(f"{given}: inconsistent map store: {exc}") from None
+    return folder, attrs, kmap
 
 
 def load_map(path, *, progress: bool = False) -> KeyframeMap:
-    """Read a keyframe map written by :func:`save_map`.
+    """Read a keyframe map written by :func:`save_map`, checking all of it.
 
     Parameters
     ----------
@@ -129,65 +275,41 @@ def load_map(path, *, progress: bool = False) -> KeyframeMap:
     Raises
     ------
     StoreError
-        Naming the path and what is wrong: not a store, foreign, newer
-        version, truncated (missing arrays or chunks), inconsistent shapes or
-        records, corrupt (unreadable metadata or chunks).
+        Naming the path, the file or array that is wrong (relative to the
+        store) and what is wrong: not a store, foreign, newer version,
+        truncated (missing metadata, arrays or chunks), inconsistent shapes or
+        records, corrupt (unreadable metadata, damaged chunks, symbolic links).
     """
-    given = Path(path)
-    folder, attrs = read_root_attributes(given)
-    camera = _camera_from(attrs, given)
-    params, provenance = attrs.get("params", {}), attrs.get("provenance", {})
-    root = _open_group(folder, given)
-    arrays = _get_arrays(root, given)
-    _check_shapes(arrays, camera, given)
-    _check_chunks(arrays, given)
+    return _read_checked(path, progress=progress)[2]
 
-    k = arrays["keyframes/image"].shape[0]
-    images = np.empty(arrays["keyframes/image"].shape, np.uint8)
-    for i in tqdm(range(k), desc="reading map", unit="kf", disable=not progress, leave=False):
-        images[i] = _read(arrays, "keyframes/image", given, i)
-    data = {key: _read(arrays, key, given) for key in arrays if key != "keyframes/image"}
 
-    links = [MapLink(src=int(s), dst=int(d), relative_pose=rp, n_points=int(n), residual_px=float(r),
-                     similarity=float(sim))
-             for s, d, rp, n, r, sim in zip(data["links/src"], data["links/dst"],
-                                            data["links/relative_pose"], data["links/n_points"],
-                                            data["links/residual_px"], data["links/similarity"])]
-    offsets = data["windows/offsets"]
-    n_samples = data["windows/frame_index"].shape[0]
-    if offsets[0] != 0 or offsets[-1] != n_samples or (np.diff(offsets) < 0).any():
-        raise StoreError(f"{given}: inconsistent map store: windows/offsets do not split the "
-                         f"{n_samples} window samples (first {int(offsets[0])}, last "
-                         f"{int(offsets[-1])})")
-    try:
-        categories = arrays["windows/reason_code"].attrs["categories"]
-    except KeyError:
-        raise StoreError(f"{given}: corrupt map store: windows/reason_code has no 'categories' "
-                         "attribute") from None
-    windows = []
-    for j in range(len(offsets) - 1):
-        code = int(data["windows/reason_code"][j])
-        if not 0 <= code < len(categories):
-            raise StoreError(f"{given}: corrupt map store: windows/reason_code[{j}] = {code} is "
-                             f"not one of the {len(categories)} categories")
-        a, b = int(offsets[j]), int(offsets[j + 1])
-        chosen = int(data["windows/chosen_frame"][j])
-        windows.append(SimilarityWindow(
-            keyframe=int(data["windows/keyframe"][j]), frame_indices=data["windows/frame_index"][a:b],
-            similarity=data["windows/similarity"][a:b], s_max=float(data["windows/s_max"][j]),
-            chosen_frame=None if chosen < 0 else chosen, reason=str(categories[code])))
-    kmap = KeyframeMap(camera=camera, images=images, frame_indices=data["keyframes/frame_index"],
-                       poses=data["keyframes/pose"], segments=data["keyframes/segment"],
-                       links=links, windows=windows, params=params, provenance=provenance)
-    try:
-        kmap.validate()
-    except ValueError as exc:
-        raise StoreError(f"{given}: inconsistent map store: {exc}") from None
-    return kmap
+def verify_store(path) -> Path:
+    """Check a map store as :func:`load_map` does (every file read); return the folder checked.
+
+    The folder is ``path`` or, after a save interrupted between its two
+    renames, the complete copy it set aside
+    (:func:`kfcore.io.store_format.resolve_store`).
+
+    Raises
+    ------
+    StoreError
+        As :func:`load_map`.
+    """
+    return _read_checked(path)[0]
+
+
+def _stats(values: np.ndarray) -> dict | None:
+    if not values.size:
+        return None
+    return {"min": float(values.min()), "median": float(np.median(values)),
+            "max": float(values.max())}
 
 
 def read_store_info(path) -> dict:
-    """A cheap summary of a map store for ``kf info`` (reads no images).
+    """A summary of a map store for ``kf info``, after the full check of :func:`load_map`.
+
+    A store that :func:`load_map` refuses is refused here with the same
+    :class:`StoreError`.
 
     Returns
     -------
@@ -200,34 +322,24 @@ def read_store_info(path) -> dict:
         ``recovered_from`` (the aside copy read when a save was interrupted).
     """
     given = Path(path)
-    folder, attrs = read_root_attributes(given)
-    camera = _camera_from(attrs, given)
-    root = _open_group(folder, given)
-    arrays = _get_arrays(root, given)
-    _check_shapes(arrays, camera, given)
-    k = arrays["keyframes/image"].shape[0]
-    segments = _read(arrays, "keyframes/segment", given)
-    frames = _read(arrays, "keyframes/frame_index", given)
-    links = {}
-    for name in ("n_points", "residual_px", "similarity"):
-        values = _read(arrays, f"links/{name}", given)
-        links[name] = ({"min": float(values.min()), "median": float(np.median(values)),
-                        "max": float(values.max())} if values.size else None)
+    folder, attrs, kmap = _read_checked(given)
+    links = {name: _stats(np.array([getattr(lk, name) for lk in kmap.links], np.float64))
+             for name in ("n_points", "residual_px", "similarity")}
     tag = attrs["kfmap"]
     return {
         "path": str(given),
         "recovered_from": None if folder == given else str(folder),
         "schema": tag["schema"],
         "schema_version": tag["schema_version"],
-        "n_keyframes": int(k),
-        "image_size": [camera.width, camera.height],
-        "n_segments": int(np.unique(segments).size),
-        "frame_range": [int(frames.min()), int(frames.max())] if frames.size else None,
-        "camera": camera.to_dict(),
-        "params": attrs.get("params", {}),
-        "provenance": attrs.get("provenance", {}),
-        "n_links": int(arrays["links/src"].shape[0]),
+        "n_keyframes": len(kmap),
+        "image_size": [kmap.camera.width, kmap.camera.height],
+        "n_segments": int(np.unique(kmap.segments).size),
+        "frame_range": [int(kmap.frame_indices.min()), int(kmap.frame_indices.max())],
+        "camera": kmap.camera.to_dict(),
+        "params": kmap.params,
+        "provenance": kmap.provenance,
+        "n_links": len(kmap.links),
         "links": links,
-        "n_windows": int(arrays["windows/keyframe"].shape[0]),
+        "n_windows": len(kmap.windows),
         "annotations": count_items(folder),
     }

@@ -11,7 +11,9 @@ Annotation carry-over: when a map replaces another, the old map's
 ``annotations`` items are copied into the new store before the swap
 (:func:`kfcore.io.annotations.copy_items`), and items written to the old
 store while the save ran (the workbench annotates while a build saves) are
-merged over after it (:func:`kfcore.io.annotations.merge_items`).
+merged over after it (:func:`kfcore.io.annotations.merge_items`), once the old
+copy is at a name no writer resolves any more, so that no item can reach it
+after the merge read it (:func:`kfcore.io.atomic_swap.replace_directory`).
 The layout written is in :mod:`kfcore.io.store_format`.
 """
 

@@ -112,10 +112,13 @@ def write_tum(path, timestamps, poses) -> Path:
         raise ValueError("timestamps and poses must be finite (leave not-localized frames out)")
     q = yaw_to_quaternion(p[:, 2])
     tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write("# timestamp x y z qx qy qz qw\n")
-        for t, (x, y, _), qq in zip(ts, p, q):
-            fh.write(f"{t:.6f} {x:.6f} {y:.6f} 0.000000 {qq[0]:.9f} {qq[1]:.9f} "
-                     f"{qq[2]:.9f} {qq[3]:.9f}\n")
-    tmp.replace(path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write("# timestamp x y z qx qy qz qw\n")
+            for t, (x, y, _), qq in zip(ts, p, q):
+                fh.write(f"{t:.6f} {x:.6f} {y:.6f} 0.000000 {qq[0]:.9f} {qq[1]:.9f} "
+                         f"{qq[2]:.9f} {qq[3]:.9f}\n")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)        # an error (disk full, a folder at path) leaves nothing
     return path

@@ -1,4 +1,4 @@
-"""Map building and use: keyframe extraction, the global map (chaining, pose graph, assembly, mosaic), localization, the baselines and their parameters.
+"""Map building and use: keyframe extraction, the global map (chaining, pose graph, assembly, mosaic), localization (with its status and evidence), the baselines and their parameters.
 
 Layer: above :mod:`kfcore.matching`, :mod:`kfcore.keyframe_map` and :mod:`kfcore.io`; below evaluation, the CLI
 and the workbench. Modules import their siblings directly, never this package."""
@@ -22,6 +22,10 @@ from kfcore.mapping.keyframes import (  # noqa: F401
     WindowStep, KeyframeExtraction, Cancelled, iter_windows,
     extract_keyframes,
 )
+from kfcore.mapping.localization_evidence import (  # noqa: F401
+    LOCALIZED, AMBIGUOUS, NOT_LOCALIZED, STATUSES,
+    MIN_POINT_SIGMA_PX, different_place, relative_pose_covariance, global_covariance,
+)
 from kfcore.mapping.localize import (  # noqa: F401
     FrameLocalization, Localizer, params_of_map,
 )
@@ -30,6 +34,7 @@ from kfcore.mapping.localize_run import (  # noqa: F401
 )
 from kfcore.mapping.mosaic import (  # noqa: F401
     Mosaic, make_mosaic, keyframe_footprints, frame_coverage,
+    MOSAIC_MEMORY_BUDGET, MOSAIC_BYTES_PER_PIXEL,
 )
 from kfcore.mapping.pair_score import (  # noqa: F401
     PairScore, score_pair,
@@ -46,8 +51,10 @@ __all__ = [
     "map_from_extraction", "build_map", "check_pose", "links_from_extraction", "chain_poses",
     "segment_anchors", "as_gray_uint8", "iter_indexed_frames", "single_threaded_opencv", "KeyframeSelection",
     "select_next_keyframe", "WindowStep", "KeyframeExtraction", "Cancelled", "iter_windows",
-    "extract_keyframes", "FrameLocalization", "Localizer", "params_of_map", "LocalizationRun",
-    "localize_frames", "ShortlistRecall", "shortlist_recall", "Mosaic", "make_mosaic",
-    "keyframe_footprints", "frame_coverage", "PairScore", "score_pair", "PoseGraphParams",
+    "extract_keyframes", "LOCALIZED", "AMBIGUOUS", "NOT_LOCALIZED", "STATUSES",
+    "MIN_POINT_SIGMA_PX", "different_place", "relative_pose_covariance", "global_covariance", "FrameLocalization",
+    "Localizer", "params_of_map", "LocalizationRun", "localize_frames", "ShortlistRecall",
+    "shortlist_recall", "Mosaic", "make_mosaic", "keyframe_footprints", "frame_coverage",
+    "MOSAIC_MEMORY_BUDGET", "MOSAIC_BYTES_PER_PIXEL", "PairScore", "score_pair", "PoseGraphParams",
     "LocalizerParams", "DEFAULT_MIN_SIMILARITY", "PoseGraphResult", "refine_poses",
 ]

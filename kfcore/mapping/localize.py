@@ -68,6 +68,9 @@ import numpy as np
 from kfcore.camera import Camera, compose
 from kfcore.keyframe_map import KeyframeMap
 from kfcore.mapping.frames import as_gray_uint8, single_threaded_opencv
+from kfcore.mapping.localization_evidence import (AMBIGUOUS, LOCALIZED, NOT_LOCALIZED,
+                                                  STATUSES, different_place, global_covariance,
+                                                  relative_pose_covariance)
 from kfcore.mapping.params import LocalizerParams
 from kfcore.matching.features import compute_features
 from kfcore.matching.match import align_match, complete_match, match, prepare_overlap
@@ -126,6 +129,29 @@ class FrameLocalization:
         full).
     n_searches : int
         Subblock searches run (completed or abandoned part-way).
+    status : str
+        ``"localized"``, ``"ambiguous"`` or ``"not_localized"``
+        (:mod:`kfcore.mapping.localization_evidence`); ``localized`` is
+        ``status == "localized"``.
+    guess_pose : numpy.ndarray or None
+        The best keyframe's placement of the frame, also when it is ambiguous
+        (``pose`` is None then); None when not localized.
+    runner_up : int or None
+        The keyframe with the highest ``S`` among those that place the frame
+        at a different place (None when none matched).
+    runner_up_similarity : float
+        Its ``S`` (0 when none; a lower bound when its search stopped once it
+        reached ``ambiguity_ratio`` of the best).
+    runner_up_pose : numpy.ndarray or None
+        Where it places the frame.
+    similarity_ratio : float
+        ``runner_up_similarity / similarity`` (0 when no other place matched).
+    n_ceiling_points : int
+        Ceiling points of the best match.
+    covariance : numpy.ndarray, (3, 3) or None
+        First-order covariance of ``guess_pose`` (m^2, rad^2) from the rigid
+        fit's ceiling points, in the map frame; the keyframe's own
+        uncertainty is not included.
     """
 
     frame_index: int
@@ -143,6 +169,23 @@ class FrameLocalization:
     skipped: np.ndarray | None = None
     upper_bounds: np.ndarray | None = None
     n_searches: int = 0
+    status: str | None = None
+    guess_pose: np.ndarray | None = None
+    runner_up: int | None = None
+    runner_up_similarity: float = 0.0
+    runner_up_pose: np.ndarray | None = None
+    similarity_ratio: float = 0.0
+    n_ceiling_points: int = 0
+    covariance: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.status is None:     # a localizer without the place check (e.g. a baseline)
+            self.status = LOCALIZED if self.localized else NOT_LOCALIZED
+        if self.status not in STATUSES:
+            raise ValueError(f"FrameLocalization.status must be one of {STATUSES}, "
+                             f"got {self.status!r}")
+        if self.guess_pose is None and self.localized:
+            self.guess_pose = self.pose
 
 
 class Localizer:
@@ -313,6 +356,7 @@ class Localizer:
             first = order
 
         bounds = np.full(k, np.nan)
+        preps = {}
         skipped: list[int] = []
         searches = [0]
         order_seen: list[int] = []
@@ -340,6 +384,7 @@ class Localizer:
                 prep = align_match(None, None, self.camera, self.params,
                                    features_a=self.features[i], features_b=feats)
                 aligned.append((int(i), prep))
+                preps[int(i)] = prep
             aligned.sort(key=lambda item: -item[1].result.n_ceiling_points)   # stable: votes
             searches_before = searches[0]          # the limit counts this run's searches
             for i, prep in aligned:
@@ -376,29 +421,100 @@ class Localizer:
         if np.nanmax(sims) < self.min_similarity and len(first) < k:
             run(order[len(first):])
             fell_back = True
-        compared = np.array(order_seen, dtype=np.int64)
-        ub = bounds if use_bound else None
         best = int(np.nanargmax(sims))
         s = float(sims[best])
         res = results[best]
         rel = None if res.relative_pose is None else np.asarray(res.relative_pose, np.float64)
-        if s >= self.min_similarity and s > 0 and rel is not None:
-            pose = compose(self.kmap.poses[best], rel)
-            return FrameLocalization(frame_index=int(frame_index), localized=True, pose=pose,
-                                     keyframe=best, similarity=s, relative_pose=rel,
-                                     similarities=sims, compared=compared, votes=votes,
-                                     fell_back=fell_back, match=res if keep_match else None,
-                                     skipped=np.array(skipped, np.int64), upper_bounds=ub,
-                                 n_searches=searches[0])
+        reached = s >= self.min_similarity and s > 0 and rel is not None
+        guess = compose(self.kmap.poses[best], rel) if reached else None
+        other = (self._other_place(best, s, guess, img, feats, sims, results, preps, order_seen,
+                                   skipped, bounds, searches)
+                 if reached and self.settings.ambiguity_ratio is not None else None)
+        compared = np.array(order_seen, dtype=np.int64)
+        ub = bounds if use_bound else None
+        evidence = dict(n_ceiling_points=int(res.n_ceiling_points))
+        if other is not None:
+            evidence.update(runner_up=other[0], runner_up_similarity=other[1],
+                            runner_up_pose=other[2], similarity_ratio=other[1] / s)
+        common = dict(frame_index=int(frame_index), similarity=s, relative_pose=rel,
+                      similarities=sims, compared=compared, votes=votes, fell_back=fell_back,
+                      match=res if keep_match else None, skipped=np.array(sorted(set(skipped)),
+                                                                          np.int64),
+                      upper_bounds=ub, n_searches=searches[0], **evidence)
+        if reached:
+            cov = global_covariance(relative_pose_covariance(res), self.kmap.poses[best])
+            ambiguous = other is not None and other[1] >= self.settings.ambiguity_ratio * s
+            if ambiguous:
+                reason = (f"ambiguous: keyframe {other[0]} places the frame elsewhere with "
+                          f"S = {other[1]:.1f}, {other[1] / s:.2f} of the best S = {s:.1f} "
+                          f"(keyframe {best})")
+                return FrameLocalization(localized=False, pose=None, keyframe=best, reason=reason,
+                                         status=AMBIGUOUS, guess_pose=guess, covariance=cov,
+                                         **common)
+            return FrameLocalization(localized=True, pose=guess, keyframe=best, status=LOCALIZED,
+                                     guess_pose=guess, covariance=cov, **common)
         if s <= 0:
             reason = f"no keyframe matches (best: {res.reason or 'S = 0'})"
         else:
             reason = (f"best similarity S = {s:.1f} (keyframe {best}) is below the threshold "
                       f"{self.min_similarity:g}")
-        return FrameLocalization(frame_index=int(frame_index), localized=False, pose=None,
-                                 keyframe=best if s > 0 else None, similarity=s,
-                                 relative_pose=rel, similarities=sims, compared=compared,
-                                 votes=votes, reason=reason, fell_back=fell_back,
-                                 match=res if keep_match else None,
-                                 skipped=np.array(skipped, np.int64), upper_bounds=ub,
-                                 n_searches=searches[0])
+        return FrameLocalization(localized=False, pose=None, keyframe=best if s > 0 else None,
+                                 reason=reason, status=NOT_LOCALIZED, **common)
+
+    def _other_place(self, best, s_best, guess, img, feats, sims, results, preps, order_seen,
+                     skipped, bounds, searches):
+        """The best keyframe that places the frame at a different place than ``guess``.
+
+        Every compared keyframe whose own fit places the frame farther than the
+        place separation from ``guess`` is a candidate; one whose ``S`` is not
+        known yet (skipped or abandoned: it could not beat the best) is searched
+        until its ``S`` is known to be below ``ambiguity_ratio`` of the best.
+
+        Returns
+        -------
+        (keyframe, S, pose) or None
+        """
+        need = self.settings.ambiguity_ratio * s_best
+        sep = dict(separation_m=self.settings.place_separation_m,
+                   separation_deg=self.settings.place_separation_deg)
+        found = None
+        for i in dict.fromkeys(order_seen):
+            if i == best:
+                continue
+            if i in results:
+                res_i = results[i]
+            elif i in preps:
+                res_i = preps[i].result
+            else:
+                continue
+            if res_i.relative_pose is None:
+                continue
+            place = compose(self.kmap.poses[i], np.asarray(res_i.relative_pose, np.float64))
+            if not different_place(place, guess, **sep):
+                continue
+            if i not in results:
+                prep = preps[i]
+                if prep.upper_bound * (1.0 + 1e-9) < max(need, found[1] if found else 0.0):
+                    continue
+                prepare_overlap(prep)
+                bounds[i] = prep.upper_bound
+                if prep.upper_bound * (1.0 + 1e-9) < max(need, found[1] if found else 0.0):
+                    continue
+                done = complete_match(prep, must_reach=max(need, found[1] if found else 0.0))
+                searches[0] += 1
+                if done is None:
+                    bounds[i] = prep.upper_bound
+                    continue
+                results[i] = done
+                sims[i] = float(done.similarity)
+                if i in skipped:
+                    skipped.remove(i)
+                if done.relative_pose is None:
+                    continue
+                place = compose(self.kmap.poses[i], np.asarray(done.relative_pose, np.float64))
+                if not different_place(place, guess, **sep):
+                    continue
+            s_i = float(sims[i])
+            if s_i > 0 and (found is None or s_i > found[1]):
+                found = (int(i), s_i, place)
+        return found

@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from kfcore.io.tum import write_tum
 from kfcore.mapping.frames import iter_indexed_frames, single_threaded_opencv
+from kfcore.mapping.localization_evidence import AMBIGUOUS, LOCALIZED, NOT_LOCALIZED
 from kfcore.mapping.localize import FrameLocalization, Localizer
 from kfcore.matching.features import compute_features
 
@@ -61,6 +62,19 @@ class LocalizationRun:
     localizer_settings : dict or None
         The :class:`kfcore.mapping.params.LocalizerParams` of the localizer
         (``to_dict``; None for a localizer without them, e.g. a baseline).
+    status : (N,) str or None
+        ``localized`` / ``ambiguous`` / ``not_localized`` per frame
+        (:mod:`kfcore.mapping.localization_evidence`).
+    guess_poses : (N, 3) float64 or None
+        The best keyframe's placement, also for ambiguous frames (NaN where
+        not localized).
+    runner_up, runner_up_similarity, similarity_ratio : (N,) or None
+        The best keyframe at a different place (-1: none), its ``S``, and that
+        ``S`` over the best ``S``.
+    n_ceiling_points : (N,) int64 or None
+        Ceiling points of the best match.
+    covariance : (N, 3, 3) float64 or None
+        First-order covariance of ``guess_poses`` (NaN where unknown).
     """
 
     frame_index: np.ndarray
@@ -78,6 +92,13 @@ class LocalizationRun:
     n_full_matches: np.ndarray | None = None
     n_searches: np.ndarray | None = None
     localizer_settings: dict | None = None
+    status: np.ndarray | None = None
+    guess_poses: np.ndarray | None = None
+    runner_up: np.ndarray | None = None
+    runner_up_similarity: np.ndarray | None = None
+    similarity_ratio: np.ndarray | None = None
+    n_ceiling_points: np.ndarray | None = None
+    covariance: np.ndarray | None = None
 
     def __len__(self):
         return int(self.frame_index.size)
@@ -86,21 +107,60 @@ class LocalizationRun:
     def share_localized(self) -> float:
         return float(self.localized.mean()) if len(self) else float("nan")
 
-    def to_frame(self):
-        """A pandas DataFrame, one row per frame (the ``--csv`` output)."""
+    @property
+    def share_ambiguous(self) -> float:
+        if not len(self) or self.status is None:
+            return float("nan") if not len(self) else 0.0
+        return float((self.status == AMBIGUOUS).mean())
+
+    def _emitted(self, emit_ambiguous: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Which frames get a pose, and the poses: the localized ones (and the ambiguous
+        frames' best guesses with ``emit_ambiguous``)."""
+        mask = self.localized.copy()
+        poses = self.poses.copy()
+        if emit_ambiguous and self.status is not None and self.guess_poses is not None:
+            amb = self.status == AMBIGUOUS
+            mask |= amb
+            poses[amb] = self.guess_poses[amb]
+        return mask, poses
+
+    def to_frame(self, *, emit_ambiguous: bool = False):
+        """A pandas DataFrame, one row per frame (the ``--csv`` output).
+
+        ``x, y, heading`` are the pose written to the TUM file (NaN when none:
+        not localized, or ambiguous without ``emit_ambiguous``); ``status`` and
+        the evidence columns say how far to trust it.
+        """
+        n = len(self)
+        mask, poses = self._emitted(emit_ambiguous)
+        status = self.status if self.status is not None else np.where(
+            self.localized, LOCALIZED, NOT_LOCALIZED)
+        cov = self.covariance if self.covariance is not None else np.full((n, 3, 3), np.nan)
+
+        def col(values, fill):
+            return values if values is not None else np.full(n, fill)
+
         return pd.DataFrame({
             "frame_index": self.frame_index, "timestamp": self.timestamp,
-            "localized": self.localized.astype(int), "x": self.poses[:, 0],
-            "y": self.poses[:, 1], "heading": self.poses[:, 2], "keyframe": self.keyframe,
-            "similarity": self.similarity, "n_compared": self.n_compared,
-            "fell_back": self.fell_back.astype(int),
+            "localized": self.localized.astype(int),
+            "x": np.where(mask, poses[:, 0], np.nan), "y": np.where(mask, poses[:, 1], np.nan),
+            "heading": np.where(mask, poses[:, 2], np.nan), "status": status,
+            "keyframe": self.keyframe,
+            "similarity": self.similarity, "runner_up": col(self.runner_up, -1),
+            "runner_up_similarity": col(self.runner_up_similarity, 0.0),
+            "similarity_ratio": col(self.similarity_ratio, 0.0),
+            "n_ceiling_points": col(self.n_ceiling_points, 0),
+            "sigma_x_m": np.sqrt(cov[:, 0, 0]), "sigma_y_m": np.sqrt(cov[:, 1, 1]),
+            "sigma_heading_deg": np.degrees(np.sqrt(cov[:, 2, 2])),
+            "n_compared": self.n_compared, "fell_back": self.fell_back.astype(int),
             "reason": [r or "" for r in self.reasons],
         })
 
-    def write_tum(self, path) -> None:
-        """The localized frames as a TUM trajectory (not-localized frames are left out)."""
-        m = self.localized
-        write_tum(path, self.timestamp[m], self.poses[m])
+    def write_tum(self, path, *, emit_ambiguous: bool = False) -> None:
+        """The localized frames as a TUM trajectory (not-localized frames are left out; ambiguous
+        ones too, unless ``emit_ambiguous``: then their best guess, flagged in the CSV)."""
+        mask, poses = self._emitted(emit_ambiguous)
+        write_tum(path, self.timestamp[mask], poses[mask])
 
 
 # ----------------------------------------------------------------------------- many frames
@@ -220,7 +280,16 @@ def localize_frames(localizer: Localizer, source, *, timestamps=None, workers: i
         fell_back=np.array([l.fell_back for l in out], dtype=bool),
         reasons=[l.reason for l in out], min_similarity=localizer.min_similarity,
         cancelled=cancelled,
-        localizer_settings=None if settings is None else settings.to_dict())
+        localizer_settings=None if settings is None else settings.to_dict(),
+        status=np.array([l.status for l in out], dtype=object),
+        guess_poses=np.array([np.full(3, np.nan) if l.guess_pose is None else l.guess_pose
+                              for l in out], np.float64).reshape(-1, 3),
+        runner_up=np.array([-1 if l.runner_up is None else l.runner_up for l in out], np.int64),
+        runner_up_similarity=np.array([l.runner_up_similarity for l in out], np.float64),
+        similarity_ratio=np.array([l.similarity_ratio for l in out], np.float64),
+        n_ceiling_points=np.array([l.n_ceiling_points for l in out], np.int64),
+        covariance=np.array([np.full((3, 3), np.nan) if l.covariance is None else l.covariance
+                             for l in out], np.float64).reshape(-1, 3, 3))
 
 
 @dataclass

@@ -17,7 +17,20 @@ import numpy as np
 from kfcore.camera import Camera, rotation
 from kfcore.keyframe_map import KeyframeMap
 
-__all__ = ["Mosaic", "make_mosaic", "keyframe_footprints", "frame_coverage"]
+__all__ = ["Mosaic", "make_mosaic", "keyframe_footprints", "frame_coverage",
+           "MOSAIC_MEMORY_BUDGET", "MOSAIC_BYTES_PER_PIXEL"]
+
+#: Largest memory :func:`make_mosaic` may take, bytes (1 GiB: a 8192 x 8192 mosaic).
+MOSAIC_MEMORY_BUDGET = 1 << 30
+#: Memory per mosaic pixel while drawing: image (1), coverage (1), owner (4), best weight (4),
+#: and one keyframe's warped image (1), weight (4) and comparison (1), bytes.
+MOSAIC_BYTES_PER_PIXEL = 16
+
+
+def _gib(n_bytes: float) -> str:
+    return f"{n_bytes / (1 << 30):.1f} GiB" if n_bytes >= (1 << 30) else \
+        f"{n_bytes / (1 << 20):.0f} MiB"
+
 
 def _image_to_world_matrix(camera: Camera, pose) -> np.ndarray:
     """3x3 homogeneous map from keyframe pixels (u, v) to world metres (x, y)."""
@@ -112,7 +125,8 @@ class Mosaic:
 
 
 def make_mosaic(kmap: KeyframeMap, *, metres_per_pixel: float | None = None,
-                max_side: int = 4000, segments=None, margin_m: float = 0.2) -> Mosaic:
+                max_side: int = 4000, segments=None, margin_m: float = 0.2,
+                memory_budget: int = MOSAIC_MEMORY_BUDGET) -> Mosaic:
     """Draw the keyframes of a map at their global poses into one image.
 
     Parameters
@@ -128,11 +142,23 @@ def make_mosaic(kmap: KeyframeMap, *, metres_per_pixel: float | None = None,
         Segments to draw (default: all; segments of their own frame overlap).
     margin_m : float
         Empty border around the keyframes, metres.
+    memory_budget : int
+        Largest memory the drawing may take, bytes (default
+        :data:`MOSAIC_MEMORY_BUDGET`, 1 GiB); the size is worked out from the
+        map's extent and the scale (:data:`MOSAIC_BYTES_PER_PIXEL` a pixel)
+        before anything is allocated.
 
     Returns
     -------
     Mosaic
         The image, the coverage and owner maps, and the world <-> pixel transform.
+
+    Raises
+    ------
+    ValueError
+        Not a map, no keyframe in ``segments``, a scale that is not a positive
+        number, ``max_side < 2``, or a mosaic over ``memory_budget`` (naming
+        its size).
     """
     if not isinstance(kmap, KeyframeMap):
         raise ValueError(f"make_mosaic needs a KeyframeMap, got {type(kmap).__name__}")
@@ -157,6 +183,12 @@ def make_mosaic(kmap: KeyframeMap, *, metres_per_pixel: float | None = None,
     m = float(max(metres_per_pixel, span.max() / (max_side - 1)))
     w = int(math.ceil(span[0] / m - 1e-9)) + 1
     h = int(math.ceil(span[1] / m - 1e-9)) + 1
+    needed = float(w) * float(h) * MOSAIC_BYTES_PER_PIXEL
+    if needed > memory_budget:
+        raise ValueError(
+            f"a mosaic of {w} x {h} pixels at {m:.3g} m/pixel would take about {_gib(needed)} "
+            f"of memory, over the budget of {_gib(memory_budget)}: choose a coarser "
+            "metres_per_pixel (kf mosaic --scale) or a smaller max_side (--max-side)")
     mosaic = Mosaic(image=np.zeros((h, w), np.uint8), coverage=np.zeros((h, w), bool),
                     owner=np.full((h, w), -1, np.int32), metres_per_pixel=m,
                     x_min=float(lo[0]), y_max=float(hi[1]), keyframes=sel)

@@ -95,6 +95,18 @@ class LocalizerParams(Parameters):
         With ``skip_by_bound``: at most this many subblock searches per frame
         once the best ``S`` reaches ``min_similarity``; ``None``: no limit (the
         exact best of the shortlist).
+    ambiguity_ratio : float or None
+        A frame is ``ambiguous`` (no pose by default) when a keyframe that
+        places it at a *different place* reaches this share of the best ``S``
+        (:mod:`kfcore.mapping.localization_evidence`); those keyframes are
+        searched until their ``S`` is known to be below it. ``None``: never
+        ambiguous (the best keyframe always wins, as before this check).
+    place_separation_m : float
+        Two placements of a frame farther apart than this (metres) are
+        different places ...
+    place_separation_deg : float
+        ... and so are two whose headings differ by more than this (degrees):
+        a corridor that looks the same turned around.
     """
 
     min_similarity: float = number(DEFAULT_MIN_SIMILARITY, low=0.0)
@@ -104,3 +116,7 @@ class LocalizerParams(Parameters):
     vote_max_distance: int = number(64, low=0, integer=True)
     skip_by_bound: bool = flag(True)
     max_searches: int | None = number(3, low=1, integer=True, none_means="no limit")
+    ambiguity_ratio: float | None = number(0.8, low=0.0, high=1.0, low_open=True,
+                                           none_means="never ambiguous")
+    place_separation_m: float = number(0.5, low=0.0, low_open=True, unit="m")
+    place_separation_deg: float = number(30.0, low=0.0, high=180.0, low_open=True, unit="deg")

@@ -45,6 +45,9 @@ from kfcore.matching.subblocks import (  # noqa: F401
     Subblocks, SearchableBlocks, block_grid, rebuild_subblocks,
     searchable_blocks, gather_blocks, STATUSES,
 )
+from kfcore.matching.trust import (  # noqa: F401
+    FitTrust, ceiling_spread, block_correlations, check_fit_trust,
+)
 
 __all__ = [
     "CeilingPoints", "find_ceiling_points", "isotropic_offsets", "greedy_consistent_set", "Features",
@@ -57,5 +60,6 @@ __all__ = [
     "fit_rigid", "fit_rigid_robust", "BlockSearch", "BlockSearcher", "ImageTables",
     "search_blocks", "candidate_positions_ok", "METHODS", "Similarity", "pearson",
     "similarity", "Subblocks", "SearchableBlocks", "block_grid", "rebuild_subblocks",
-    "searchable_blocks", "gather_blocks", "STATUSES",
+    "searchable_blocks", "gather_blocks", "STATUSES", "FitTrust", "ceiling_spread", "block_correlations",
+    "check_fit_trust",
 ]

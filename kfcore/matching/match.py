@@ -5,7 +5,9 @@ descriptor matches (:mod:`kfcore.matching.features`), ceiling points (eq. 17-19,
 :mod:`kfcore.matching.ceiling_points`), rigid fit (eq. 5, :mod:`kfcore.matching.rigid_fit`),
 overlap extraction (:mod:`kfcore.matching.overlap`), subblock rebuild (eq. 20,
 :mod:`kfcore.matching.subblocks`), mismatched subblocks (eq. 21-22,
-:mod:`kfcore.matching.mismatch`) and similarity (eq. 23, :mod:`kfcore.matching.similarity`).
+:mod:`kfcore.matching.mismatch`), similarity (eq. 23, :mod:`kfcore.matching.similarity`)
+and the trust checks of the fit (ceiling-point spread, block support,
+:mod:`kfcore.matching.trust`).
 
 Two frames with nothing in common give ``S = 0`` and a ``reason``; only bad
 *input* (not an image, wrong size, NaN, a camera of another size, cached
@@ -30,6 +32,7 @@ from kfcore.matching.rigid_fit import RigidFit, fit_rigid_robust
 from kfcore.matching.similarity import similarity as _similarity
 from kfcore.matching.subblocks import (SearchableBlocks, Subblocks, block_grid, rebuild_subblocks,
                               searchable_blocks)
+from kfcore.matching.trust import FitTrust, check_fit_trust
 
 __all__ = ["MatchResult", "PreparedMatch", "align_match", "complete_match", "match",
            "prepare_match", "prepare_overlap", "working_camera"]
@@ -47,7 +50,7 @@ class MatchResult:
     ----------
     similarity : float
         ``S = N_k * r`` (eq. 23); 0.0 when there is no alignment, no matched
-        block, or ``r <= 0``.
+        block, ``r <= 0``, or a fit that fails the trust checks (``trust``).
     n_correct : int
         ``N_k``: matched blocks.
     correlation : float
@@ -78,6 +81,10 @@ class MatchResult:
         Rebuilt overlap region of A (B's frame).
     rebuilt_mask : ndarray or None
         Pixels of ``rebuilt_a`` covered by a placed block.
+    trust : FitTrust or None
+        Ceiling-point spread and block support of the fit
+        (:func:`kfcore.matching.trust.check_fit_trust`), once blocks were
+        matched; ``n_correct`` and ``correlation`` are kept when it fails.
     """
 
     similarity: float
@@ -98,6 +105,7 @@ class MatchResult:
     blocks: Subblocks | None = None
     rebuilt_a: np.ndarray | None = None
     rebuilt_mask: np.ndarray | None = None
+    trust: FitTrust | None = None
 
     # -- derived quantities ---------------------------------------------------
     @property
@@ -158,6 +166,8 @@ class MatchResult:
             "overlap": None if self.overlap is None else float(self.overlap.fraction),
             "blocks": None if self.blocks is None else {
                 s: self.blocks.count(s) for s in ("matched", "mismatched", "excluded")},
+            "ceiling_spread": None if self.trust is None else float(self.trust.spread),
+            "support": None if self.trust is None else float(self.trust.support),
         }
 
 
@@ -426,6 +436,14 @@ def complete_match(prepared: PreparedMatch, *,
         return result
     if sim.correlation <= 0:
         result.reason = f"correlation of the rebuilt overlap is not positive (r = {sim.correlation:.3f})"
+        return result
+    result.trust = check_fit_trust(
+        result.points_b[result.ceiling.kept], blocks, overlap.warped_a, fb.image_u8,
+        min_support=params.min_support, support_correlation=params.support_correlation,
+        min_ceiling_spread=params.min_ceiling_spread,
+        min_bunched_support=params.min_bunched_support)
+    if result.trust.reason is not None:
+        result.reason = result.trust.reason
         return result
     result.similarity = float(sim.similarity)
     return result

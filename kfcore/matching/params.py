@@ -90,6 +90,29 @@ class MatchParams(Parameters):
         Frames wider than this are downsampled (area interpolation) to this
         width, with :meth:`Camera.scaled` for the camera. ``None`` keeps the
         full resolution.
+    min_support : float
+        Trust check after eq. (23) (:mod:`kfcore.matching.trust`): the share
+        ``N_s / K`` of the overlap's textured blocks (the ``K`` blocks the SAD
+        search of eq. 20 compared) that must support the fit: matched by
+        eq. (21-22) and correlating with the block of B they were placed on
+        by at least ``support_correlation``. Below it the rotation is not
+        supported by the overlap and S = 0. On the real ceiling pairs a wrong
+        fit on the repeated tile grid has 0.5 %, the true pairs 13.5 % or
+        more. 0 turns the check off.
+    support_correlation : float
+        Pearson correlation (-1 to 1) a matched block needs with its match in
+        B to count as supporting the fit (``min_support``).
+    min_ceiling_spread : float
+        Trust check of the ceiling points of eq. (17-19) behind the fit of
+        eq. (5): their spread over B's image, ``sqrt(12 sqrt(det C) / (W H))``
+        for their pixel covariance ``C`` (1 = spread evenly over the whole
+        frame, 0 = one spot or a line). Points less spread than this are
+        bunched: their short mutual distances agree between A and B whatever
+        the motion, so the fit needs ``min_bunched_support``. 0 turns the
+        check off.
+    min_bunched_support : float
+        The share ``N_k / K`` (as ``min_support``) a fit carried by bunched
+        ceiling points needs; below it S = 0.
     """
 
     _whole_floats_are_integers = True       # 16.0 from a YAML file is the integer 16
@@ -116,6 +139,10 @@ class MatchParams(Parameters):
     mismatch_dy_px: float = number(2.0, low=0.0, unit="px")
     working_width: int | None = number(640, low=16, integer=True, none_means="full resolution",
                                        unit="px")
+    min_support: float = number(0.06, low=0.0, high=1.0)
+    support_correlation: float = number(0.8, low=-1.0, high=1.0)
+    min_ceiling_spread: float = number(0.2, low=0.0, high=1.0)
+    min_bunched_support: float = number(0.10, low=0.0, high=1.0)
 
     @property
     def feature_key(self) -> tuple:

@@ -7,9 +7,11 @@ Layout of ``out_dir``::
 
     frames/000000.png ...   one image per frame (gray or RGB)
     groundtruth.tum         timestamp x y z qx qy qz qw   (z = 0, yaw quaternion)
+    odometry.tum            the robot's wheel odometry, same format and timestamps
     frames.csv              index,timestamp,x,y,heading,region,kidnapped
     scene.yaml              camera: (fx, fy, cx, cy, width, height, ceiling_height),
-                            simulation: (run, seed, size, color, nuisances), scene: (the scene)
+                            simulation: (run, seed, size, color, nuisances, odometry),
+                            scene: (the scene)
     video.mp4               with video=True
 """
 
@@ -25,7 +27,19 @@ import yaml
 
 from kfcore.io.tum import write_tum as write_tum_file
 
-__all__ = ["write_run", "write_tum", "scene_document"]
+__all__ = ["write_run", "write_tum", "scene_document", "ODOMETRY_FILE"]
+
+#: The wheel odometry of a run, beside ``groundtruth.tum``.
+ODOMETRY_FILE = "odometry.tum"
+
+
+class _NoAliasDumper(yaml.SafeDumper):
+    """Writes an object that appears twice as two copies: the project's YAML reader
+    (:func:`kfcore.yaml_files.read_yaml`) refuses anchors and aliases, so ``scene.yaml``
+    must never hold one."""
+
+    def ignore_aliases(self, data):
+        return True
 
 
 def write_tum(path, groundtruth) -> Path:
@@ -45,7 +59,8 @@ def scene_document(run) -> dict:
         "camera": {k: (float(v) if isinstance(v, float) else v) for k, v in cam.items()},
         "simulation": {"run": run.run_name, "seed": run.seed, "size": list(run.size),
                        "color": run.color, "fps": float(run.fps), "frames": len(run),
-                       "nuisances": run.nuisances.to_dict()},
+                       "nuisances": run.nuisances.to_dict(),
+                       "odometry": run.odometry_params.replace(seed=run.odometry.seed).to_dict()},
         "scene": run.scene.to_dict(),
     }
 
@@ -84,9 +99,12 @@ def write_run(run, out_dir, *, video: bool = False, progress: bool = True,
     writer = None
     try:
         with open(tmp / "scene.yaml", "w", encoding="utf-8") as fh:
-            yaml.safe_dump(scene_document(run), fh, sort_keys=False, default_flow_style=None)
+            yaml.dump(scene_document(run), fh, Dumper=_NoAliasDumper, sort_keys=False,
+                      default_flow_style=None)
         run.groundtruth.to_csv(tmp / "frames.csv", index=False, float_format="%.6f")
         write_tum(tmp / "groundtruth.tum", run.groundtruth)
+        odometry = run.odometry
+        write_tum_file(tmp / ODOMETRY_FILE, odometry.timestamps, odometry.poses)
         if video:
             w, h = run.size
             writer = cv2.VideoWriter(str(tmp / "video.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),

@@ -13,6 +13,7 @@ import pandas as pd
 from kfcore.camera import Camera, motion_from_relative_pose, relative
 from kfcore.sim.geometry import points_in_convex
 from kfcore.sim.nuisances import Nuisances, apply_photometric, occluder_footprint
+from kfcore.sim.odometry import OdometryParams, WheelOdometry, odometry_params, simulate_odometry
 from kfcore.sim.presets import load_scene
 from kfcore.sim.render import Renderer, make_camera
 from kfcore.sim.scene_model import Scene
@@ -64,12 +65,15 @@ class Run:
     trajectory : Trajectory
         The sampled path with its timed segments.
     nuisances : Nuisances
+    odometry_params : OdometryParams
+        The errors of the wheel odometry (:attr:`odometry`).
     seed : int
     color : bool
     """
 
     def __init__(self, scene: Scene, run_name: str, *, size=(320, 240), seed: int = 0,
-                 color: bool = False, nuisances: Nuisances | Mapping | None = None):
+                 color: bool = False, nuisances: Nuisances | Mapping | None = None,
+                 odometry: OdometryParams | Mapping | None = None):
         self.scene = scene
         if run_name not in scene.runs:
             known = ", ".join(scene.runs) or "none"
@@ -87,6 +91,9 @@ class Run:
         elif not isinstance(nuisances, Nuisances):
             raise ValueError(f"nuisances must be a Nuisances, a mapping or None, got {nuisances!r}")
         self.nuisances = nuisances
+        self.odometry_params: OdometryParams = odometry_params(
+            self.spec.odometry if odometry is None else odometry)
+        self._odometry: WheelOdometry | None = None
         self.size = parse_size(size)
         self.camera: Camera = make_camera(scene, self.size)
         self.trajectory: Trajectory = sample_trajectory(scene, self.spec)
@@ -106,6 +113,19 @@ class Run:
     @property
     def fps(self) -> float:
         return self.spec.fps
+
+    @property
+    def odometry(self) -> WheelOdometry:
+        """The robot's wheel odometry at the frames' timestamps (computed on first use).
+
+        It starts at the ground-truth pose of frame 0 and drifts as
+        :attr:`odometry_params` say; carries (kidnaps) are not in it. Its seed
+        is ``odometry_params.seed``, else the run's seed.
+        """
+        if self._odometry is None:
+            self._odometry = simulate_odometry(self.trajectory.segments, self._times, self._poses[0],
+                                               self.odometry_params, seed=self.seed)
+        return self._odometry
 
     def __len__(self) -> int:
         return len(self.groundtruth)
@@ -215,7 +235,7 @@ def points_inside_any(space, robot_xy, footprint) -> bool:
 
 
 def simulate(scene_or_name, run: str = "study", *, size=(320, 240), seed: int = 0,
-             color: bool = False, nuisances=None) -> Run:
+             color: bool = False, nuisances=None, odometry=None) -> Run:
     """Simulate a run of a scene (a :class:`Scene`, a preset name or a scene file).
 
     Parameters
@@ -233,6 +253,9 @@ def simulate(scene_or_name, run: str = "study", *, size=(320, 240), seed: int = 
     nuisances : Nuisances or mapping, optional
         Overrides the run's ``nuisances`` block of the scene file; pass
         ``Nuisances()`` for clean frames.
+    odometry : OdometryParams or mapping, optional
+        Overrides the run's ``odometry`` block; ``OdometryParams.exact()``
+        gives odometry without error.
 
     Returns
     -------
@@ -240,4 +263,5 @@ def simulate(scene_or_name, run: str = "study", *, size=(320, 240), seed: int = 
         Ground truth now, frames on demand (:meth:`Run.frames`, :meth:`Run.render`).
     """
     scene = scene_or_name if isinstance(scene_or_name, Scene) else load_scene(scene_or_name)
-    return Run(scene, run, size=size, seed=seed, color=color, nuisances=nuisances)
+    return Run(scene, run, size=size, seed=seed, color=color, nuisances=nuisances,
+               odometry=odometry)

@@ -17,13 +17,14 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import yaml
 
+from kfcore.yaml_files import YamlFileError, read_yaml
 from kfcore.sim.geometry import (clip_convex, is_convex, make_ccw, points_in_convex, polygon_area,
                                  segment_point_distance)
 from kfcore.sim.nuisances import Nuisances
+from kfcore.sim.odometry import OdometryParams
 from kfcore.sim.scene_model import (
-    CEILING_OBJECT_MODELS, FURNITURE_KINDS, SPACE_KINDS, STEP_KINDS, CameraSpec,
+    CEILING_OBJECT_MODELS, FURNITURE_KINDS, SPACE_KINDS, STEP_KINDS, TEXTURE_ANCHORS, CameraSpec,
     CeilingObject, Doorway, Furniture, RunSpec, Scene, SceneError, Space, Step, Surface,
     WallFeature, shared_edge,
 )
@@ -35,55 +36,46 @@ __all__ = [
     "SceneError", "Surface", "CeilingObject", "Furniture", "WallFeature", "Space", "Doorway",
     "CameraSpec", "Step", "RunSpec", "Scene", "parse_scene", "read_scene_file",
     "CEILING_OBJECT_MODELS", "FURNITURE_KINDS", "STEP_KINDS", "shared_edge",
+    "FPS_RANGE", "SPEED_RANGE", "TURN_RATE_RANGE", "MAX_PAUSE_S", "MAX_CARRY_S", "MIN_SPACING_M",
+    "MAX_SITE_M",
 ]
+
+# Bounds of the numbers that make a run (values outside cannot be a real robot, and would make
+# runs of astronomical length); the number of frames is capped too
+# (kfcore.sim.trajectory.MAX_FRAMES_PER_RUN).
+#: Frame rate of a run, frames/s.
+FPS_RANGE = (0.01, 120.0)
+#: Driving speed, m/s.
+SPEED_RANGE = (0.01, 3.0)
+#: Turning rate in place, deg/s.
+TURN_RATE_RANGE = (1.0, 3600.0)
+#: Longest pause, s.
+MAX_PAUSE_S = 3600.0
+#: Longest carry of a kidnap, s.
+MAX_CARRY_S = 600.0
+#: Narrowest lane spacing of a coverage sweep, m.
+MIN_SPACING_M = 0.05
+#: Largest extent of a building, m.
+MAX_SITE_M = 1000.0
 
 # ---------------------------------------------------------------------------
 # reading with line numbers
 # ---------------------------------------------------------------------------
-class _LineLoader(yaml.SafeLoader):
-    pass
-
-
 def read_scene_file(path) -> tuple[dict, dict]:
-    """Parse a YAML or JSON file into plain data and a ``{key path: line}`` table."""
+    """Parse a YAML or JSON file into plain data and a ``{key path: line}`` table.
+
+    Read by :func:`kfcore.yaml_files.read_yaml` (no aliases, at most 1 MiB,
+    one-line errors ``file:line: problem``), whose errors become
+    :class:`SceneError`; an empty file is an error too.
+    """
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"scene file not found: {path}")
-    if path.is_dir():
-        raise SceneError(f"{path}: is a folder, not a scene file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise SceneError(f"{path}: not a text file ({exc.reason})") from None
-    try:
-        node = yaml.compose(text, Loader=_LineLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f":{mark.line + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise SceneError(f"{path}{where}: not valid YAML/JSON: {problem}") from None
-    if node is None:
+        data, lines = read_yaml(path, what="scene file")
+    except YamlFileError as exc:
+        raise SceneError(str(exc)) from None
+    if data is None:
         raise SceneError(f"{path}: the file is empty")
-    lines: dict[tuple, int] = {}
-    data = _construct(node, (), lines, str(path))
     return data, lines
-
-
-def _construct(node, path, lines, source):
-    lines[path] = node.start_mark.line + 1
-    if isinstance(node, yaml.MappingNode):
-        out = {}
-        for knode, vnode in node.value:
-            key = _LineLoader("").construct_object(knode, deep=True)
-            if isinstance(key, (dict, list)):
-                raise SceneError(f"{source}:{knode.start_mark.line + 1}: a key must be a plain name")
-            lines[path + (key,)] = knode.start_mark.line + 1
-            out[key] = _construct(vnode, path + (key,), lines, source)
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, path + (i,), lines, source) for i, v in enumerate(node.value)]
-    loader = _LineLoader("")
-    return loader.construct_object(node, deep=True)
 
 
 def _fmt(path: tuple) -> str:
@@ -191,6 +183,11 @@ def parse_scene(data: Mapping, *, lines: Mapping[tuple, int] | None = None,
         if n in names[:i]:
             raise r.error(("spaces", i, "name"), f"duplicate space name {n!r}")
     _check_overlaps(r, spaces)
+    corners = np.concatenate([s.polygon for s in spaces])
+    extent = float(np.max(np.ptp(corners, axis=0)))
+    if extent > MAX_SITE_M:
+        raise r.error(("spaces",), f"the building spans {extent:g} m; a site may span at most "
+                                   f"{MAX_SITE_M:g} m")
     for i, s in enumerate(spaces):
         h = s.ceiling_height if s.ceiling_height is not None else ceiling_height
         where = ("spaces", i, "ceiling_height") if s.ceiling_height is not None else ("ceiling_height",)
@@ -242,7 +239,7 @@ def _parse_surface(r: _Reader, data, path, *, default_tile: float = 2.0) -> Surf
     if isinstance(data, str):
         data = {"texture": data}
     m = r.mapping(data, path)
-    r.check_keys(m, ("texture", "tint", "tile", "contrast"), path)
+    r.check_keys(m, ("texture", "tint", "tile", "contrast", "anchor", "offset"), path)
     tex = r.string(r.require(m, "texture", path), path + ("texture",), choices=TEXTURES,
                    what="texture")
     tint = m.get("tint", [1.0, 1.0, 1.0])
@@ -253,7 +250,11 @@ def _parse_surface(r: _Reader, data, path, *, default_tile: float = 2.0) -> Surf
         r.number(t, path + ("tint", i), lo=0.0, hi=3.0)
     tile = r.number(m.get("tile", default_tile), path + ("tile",), positive=True)
     contrast = r.number(m.get("contrast", 1.0), path + ("contrast",), lo=0.0, hi=4.0)
-    return Surface(texture=tex, tint=tint, tile=tile, contrast=contrast)
+    anchor = r.string(m.get("anchor", "world"), path + ("anchor",), choices=TEXTURE_ANCHORS,
+                      what="texture anchor")
+    offset = r.point(m.get("offset", [0.0, 0.0]), path + ("offset",))
+    return Surface(texture=tex, tint=tint, tile=tile, contrast=contrast, anchor=anchor,
+                   offset=offset)
 
 
 def _parse_space(r: _Reader, data, path) -> Space:
@@ -394,13 +395,14 @@ def _parse_doorway(r: _Reader, data, path, spaces, default_height) -> Doorway:
 
 def _parse_run(r: _Reader, name: str, data, path, scene: Scene) -> RunSpec:
     m = r.mapping(data, path)
-    r.check_keys(m, ("fps", "start", "path", "speed", "turn_rate_deg", "keep_carried", "nuisances"),
-                 path)
-    fps = r.number(m.get("fps", 3.0), path + ("fps",), positive=True)
+    r.check_keys(m, ("fps", "start", "path", "speed", "turn_rate_deg", "keep_carried", "nuisances",
+                     "odometry"), path)
+    fps = _bounded(r, m.get("fps", 3.0), path + ("fps",), FPS_RANGE, "frames/s")
     start = r.point(r.require(m, "start", path), path + ("start",), 3)
     start = (start[0], start[1], math.radians(start[2]))
-    speed = r.number(m.get("speed", 0.25), path + ("speed",), positive=True, hi=3.0)
-    rate = r.number(m.get("turn_rate_deg", 30.0), path + ("turn_rate_deg",), positive=True)
+    speed = _bounded(r, m.get("speed", 0.25), path + ("speed",), SPEED_RANGE, "m/s")
+    rate = _bounded(r, m.get("turn_rate_deg", 30.0), path + ("turn_rate_deg",), TURN_RATE_RANGE,
+                    "deg/s")
     keep = m.get("keep_carried", False)
     if not isinstance(keep, bool):
         raise r.error(path + ("keep_carried",), f"expected true or false, got {keep!r}")
@@ -409,12 +411,37 @@ def _parse_run(r: _Reader, name: str, data, path, scene: Scene) -> RunSpec:
         Nuisances.from_dict(nuis)
     except ValueError as exc:
         raise r.error(path + ("nuisances",), str(exc)) from None
+    odometry = _parse_odometry(r, m.get("odometry", {}), path + ("odometry",))
     _check_position(r, scene, start[:2], path + ("start",), "the start")
     steps = []
     for i, s in enumerate(r.sequence(r.require(m, "path", path), path + ("path",), min_len=1)):
         steps.append(_parse_step(r, s, path + ("path", i), scene))
     return RunSpec(name=name, fps=fps, start=start, steps=tuple(steps), speed=speed,
-                   turn_rate_deg=rate, keep_carried=keep, nuisances=dict(nuis))
+                   turn_rate_deg=rate, keep_carried=keep, nuisances=dict(nuis),
+                   odometry=odometry, line=r.lines.get(path))
+
+
+def _bounded(r: _Reader, value, path, bounds, unit: str) -> float:
+    """A number within ``bounds = (lo, hi)``; outside, one line saying it cannot be real."""
+    v = r.number(value, path, positive=True)
+    lo, hi = bounds
+    if not lo <= v <= hi:
+        raise r.error(path, f"{value!r} {unit} cannot be real: it must be between {lo:g} and "
+                            f"{hi:g} {unit}")
+    return v
+
+
+def _parse_odometry(r: _Reader, data, path) -> dict:
+    """The run's ``odometry`` block, each key checked by :class:`OdometryParams`."""
+    m = r.mapping(data, path)
+    names = tuple(OdometryParams.__dataclass_fields__)
+    r.check_keys(m, names, path)
+    for key, value in m.items():
+        try:
+            OdometryParams.from_dict({key: value})
+        except ValueError as exc:
+            raise r.error(path + (key,), str(exc).replace("OdometryParams.", "")) from None
+    return dict(m)
 
 
 def _check_position(r: _Reader, scene: Scene, xy, path, what: str):
@@ -429,6 +456,8 @@ def _check_position(r: _Reader, scene: Scene, xy, path, what: str):
 def _parse_step(r: _Reader, data, path, scene: Scene) -> Step:
     m = r.mapping(data, path)
     kinds = [k for k in STEP_KINDS if k in m]
+    if "speed" in kinds and ("goto" in kinds or "coverage" in kinds):
+        kinds.remove("speed")  # the speed of that goto / coverage, not a step of its own
     if len(kinds) != 1:
         raise r.error(path, f"a step needs exactly one of: {', '.join(STEP_KINDS)}")
     kind = kinds[0]
@@ -439,35 +468,37 @@ def _parse_step(r: _Reader, data, path, scene: Scene) -> Step:
         _check_position(r, scene, to, path + ("goto",), "waypoint")
         params = {"to": to}
         if "speed" in m:
-            params["speed"] = r.number(m["speed"], path + ("speed",), positive=True, hi=3.0)
+            params["speed"] = _bounded(r, m["speed"], path + ("speed",), SPEED_RANGE, "m/s")
     elif kind == "turn":
         r.check_keys(m, ("turn", "rate"), path)
         params = {"angle": r.number(m["turn"], path + ("turn",))}
         if "rate" in m:
-            params["rate"] = r.number(m["rate"], path + ("rate",), positive=True)
+            params["rate"] = _bounded(r, m["rate"], path + ("rate",), TURN_RATE_RANGE, "deg/s")
     elif kind == "pause":
         r.check_keys(m, ("pause",), path)
-        params = {"seconds": r.number(m["pause"], path + ("pause",), positive=True)}
+        params = {"seconds": _bounded(r, m["pause"], path + ("pause",), (1e-3, MAX_PAUSE_S), "s")}
     elif kind == "speed":
         r.check_keys(m, ("speed", "rate"), path)
-        params = {"speed": r.number(m["speed"], path + ("speed",), positive=True, hi=3.0)}
+        params = {"speed": _bounded(r, m["speed"], path + ("speed",), SPEED_RANGE, "m/s")}
         if "rate" in m:
-            params["rate"] = r.number(m["rate"], path + ("rate",), positive=True)
+            params["rate"] = _bounded(r, m["rate"], path + ("rate",), TURN_RATE_RANGE, "deg/s")
     elif kind == "coverage":
         r.check_keys(m, ("coverage", "spacing", "margin", "along", "speed"), path)
         sname = r.string(m["coverage"], path + ("coverage",),
                          choices=[s.name for s in scene.spaces], what="space")
         params = {"space": sname,
-                  "spacing": r.number(m.get("spacing", 0.5), path + ("spacing",), positive=True),
+                  "spacing": _bounded(r, m.get("spacing", 0.5), path + ("spacing",),
+                                      (MIN_SPACING_M, MAX_SITE_M), "m"),
                   "margin": r.number(m.get("margin", 0.5), path + ("margin",), nonneg=True),
                   "along": r.string(m.get("along", "x"), path + ("along",), choices=("x", "y"),
                                     what="axis")}
         if "speed" in m:
-            params["speed"] = r.number(m["speed"], path + ("speed",), positive=True, hi=3.0)
+            params["speed"] = _bounded(r, m["speed"], path + ("speed",), SPEED_RANGE, "m/s")
     else:  # kidnap
         r.check_keys(m, ("kidnap", "carry"), path)
         to = r.point(m["kidnap"], path + ("kidnap",), 3)
         _check_position(r, scene, to[:2], path + ("kidnap",), "the kidnap target")
         params = {"to": to[:2], "heading": math.radians(to[2]),
-                  "seconds": r.number(m.get("carry", 4.0), path + ("carry",), positive=True)}
+                  "seconds": _bounded(r, m.get("carry", 4.0), path + ("carry",), (1e-3, MAX_CARRY_S),
+                                      "s")}
     return Step(kind=kind, params=params, path=_fmt(path), line=line)

@@ -20,7 +20,7 @@ from kfcore.sim.geometry import points_in_convex, polygon_area, segment_point_di
 __all__ = [
     "SceneError", "Surface", "CeilingObject", "Furniture", "WallFeature", "Space", "Doorway",
     "CameraSpec", "Step", "RunSpec", "Scene", "shared_edge",
-    "CEILING_OBJECT_MODELS", "FURNITURE_KINDS", "STEP_KINDS", "SPACE_KINDS",
+    "CEILING_OBJECT_MODELS", "FURNITURE_KINDS", "STEP_KINDS", "SPACE_KINDS", "TEXTURE_ANCHORS",
 ]
 
 #: Built-in ceiling object models and their default size (metres, along x and y).
@@ -34,6 +34,8 @@ CEILING_OBJECT_MODELS = {
 FURNITURE_KINDS = ("cupboard", "shelf", "box")
 STEP_KINDS = ("goto", "turn", "pause", "coverage", "kidnap", "speed")
 SPACE_KINDS = ("room", "corridor")
+#: Where a surface's texture is laid from (see :class:`Surface`).
+TEXTURE_ANCHORS = ("world", "corner", "centre")
 
 
 class SceneError(ValueError):
@@ -49,13 +51,22 @@ class Surface:
 
     ``tint`` multiplies the RGB channels (gray output uses its luminance);
     ``tile`` is the size of one texture tile in metres; ``contrast`` scales
-    the texture around its mean.
+    the texture around its mean. ``anchor`` says where the texture is laid
+    from: ``world`` (fixed to the building; every wall gets its own
+    pseudo-random phase), ``corner`` (from the space's lowest ``x, y`` corner
+    and each wall's start, so two spaces of the same shape look exactly
+    alike) or ``centre`` (a tile corner at the space's centre and at each
+    wall's middle: the mirrored tiling is then symmetric under a 180 degree
+    turn about the centre); ``offset`` shifts the texture from there, metres
+    (``x, y`` on a ceiling; along the wall and up on a wall).
     """
 
     texture: str
     tint: tuple[float, float, float] = (1.0, 1.0, 1.0)
     tile: float = 2.0
     contrast: float = 1.0
+    anchor: str = "world"
+    offset: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -170,7 +181,12 @@ class Step:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """A named run: start pose, frame rate, steps, what to do with carried frames."""
+    """A named run: start pose, frame rate, steps, what to do with carried frames.
+
+    ``nuisances`` and ``odometry`` are the scene file's blocks (plain data,
+    validated by :class:`kfcore.sim.Nuisances` and
+    :class:`kfcore.sim.odometry.OdometryParams`).
+    """
 
     name: str
     fps: float
@@ -180,6 +196,8 @@ class RunSpec:
     turn_rate_deg: float = 30.0
     keep_carried: bool = False
     nuisances: Mapping[str, Any] = field(default_factory=dict)
+    odometry: Mapping[str, Any] = field(default_factory=dict)
+    line: int | None = None  # of the run in the scene file, for error messages
 
 
 @dataclass(frozen=True)

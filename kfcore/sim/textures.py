@@ -28,7 +28,8 @@ import skimage.data
 
 from kfcore.sim.scene_model import CeilingObject, Scene, Surface, WallFeature
 
-__all__ = ["Strip", "Atlas", "build_atlas", "surface_texture", "object_model", "load_photo"]
+__all__ = ["Strip", "Atlas", "build_atlas", "surface_texture", "exact_texture", "anchor_point",
+           "strip_phase", "object_model", "load_photo"]
 
 PAD = 3  # pixels of padding around every wall strip
 
@@ -59,9 +60,17 @@ def surface_texture(surface: Surface, ppm: float, shape, *, color: bool, offset=
     """A ``shape = (rows, cols)`` float32 image of ``surface`` at ``ppm`` pixels per metre.
 
     The photograph is resized to ``surface.tile`` metres, mirrored-tiled,
-    shifted by ``offset`` metres (``(col, row)``) so textures are anchored in
-    world or wall coordinates, then contrast-scaled around its mean and tinted.
+    shifted by ``offset`` metres (``(col, row)``: the texture coordinates of
+    pixel ``(0, 0)``) so textures are anchored in world or wall coordinates,
+    then contrast-scaled around its mean and tinted.
+
+    A surface with an ``anchor`` other than ``world`` or a non-zero
+    ``offset`` is laid exactly (:func:`exact_texture`: sub-pixel phase, an
+    exact period of ``2 * tile`` metres); a plain ``world`` surface keeps the
+    whole-pixel tiling of the first scenes (same bytes as before).
     """
+    if surface.anchor != "world" or any(surface.offset):
+        return exact_texture(surface, ppm, shape, color=color, offset=offset)
     photo = load_photo(surface.texture, color)
     tile_px = max(4, int(round(surface.tile * ppm)))
     aspect = photo.shape[1] / photo.shape[0]
@@ -81,6 +90,79 @@ def surface_texture(surface: Surface, ppm: float, shape, *, color: bool, offset=
     out = mean + surface.contrast * (out - mean)
     out *= _tint(surface, color)
     return out
+
+
+def _tile_image(surface: Surface, ppm: float, color: bool):
+    """The photograph resized to one tile; returns ``(image, (width_m, height_m))``."""
+    photo = load_photo(surface.texture, color)
+    aspect = photo.shape[1] / photo.shape[0]
+    w_m, h_m = (surface.tile * aspect, surface.tile) if aspect >= 1 else \
+        (surface.tile, surface.tile / aspect)
+    tw, th = max(4, int(round(w_m * ppm))), max(4, int(round(h_m * ppm)))
+    tile = cv2.resize(photo, (tw, th), interpolation=cv2.INTER_AREA if tw < photo.shape[1]
+                      else cv2.INTER_CUBIC)
+    return tile, (w_m, h_m)
+
+
+def _fold(q: np.ndarray, n: int) -> np.ndarray:
+    """Mirrored tiling of ``n`` pixels: tile coordinate (pixel centres at integers) of ``q``."""
+    m = np.mod(q, 2 * n)
+    return np.where(m < n, m, 2 * n - m) - 0.5
+
+
+def exact_texture(surface: Surface, ppm: float, shape, *, color: bool,
+                  offset=(0.0, 0.0)) -> np.ndarray:
+    """The mirrored tiling of ``surface`` sampled at exact texture coordinates.
+
+    Pixel ``(row, col)`` shows texture point ``(X, Y) = offset - surface.offset
+    + (col, row) / ppm`` metres; tile corners are at multiples of the tile
+    size. The tiling is mirrored, so the texture is symmetric about every
+    tile edge (hence under a 180 degree turn about every tile corner) and
+    periodic with ``2 * tile``. Contrast is scaled around the photograph's
+    mean, so the same surface has the same look in every space.
+    """
+    tile, (w_m, h_m) = _tile_image(surface, ppm, color)
+    th, tw = tile.shape[:2]
+    rows, cols = int(shape[0]), int(shape[1])
+    x = offset[0] - surface.offset[0] + np.arange(cols) / ppm
+    y = offset[1] - surface.offset[1] + np.arange(rows) / ppm
+    mapx = np.broadcast_to(_fold(x * (tw / w_m), tw).astype(np.float32)[None, :], (rows, cols))
+    mapy = np.broadcast_to(_fold(y * (th / h_m), th).astype(np.float32)[:, None], (rows, cols))
+    if rows == 0 or cols == 0:
+        return np.zeros((rows, cols) + tile.shape[2:], np.float32)
+    out = cv2.remap(tile, np.ascontiguousarray(mapx), np.ascontiguousarray(mapy),
+                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    mean = tile.mean(axis=(0, 1), keepdims=tile.ndim == 3)
+    out = mean + surface.contrast * (out - mean)
+    out *= _tint(surface, color)
+    return out.astype(np.float32, copy=False)
+
+
+def anchor_point(surface: Surface, polygon: np.ndarray) -> tuple[float, float]:
+    """World point where the texture of a ceiling ``surface`` over ``polygon`` starts.
+
+    ``world``: the origin; ``corner``: the lowest ``x, y`` corner of the
+    polygon's bounding box; ``centre``: the box's centre.
+    """
+    if surface.anchor == "corner":
+        return float(polygon[:, 0].min()), float(polygon[:, 1].min())
+    if surface.anchor == "centre":
+        return (float(polygon[:, 0].min() + polygon[:, 0].max()) / 2,
+                float(polygon[:, 1].min() + polygon[:, 1].max()) / 2)
+    return 0.0, 0.0
+
+
+def strip_phase(surface: Surface, key, length: float) -> float:
+    """Texture coordinate (metres) at the start of a wall or furniture face of ``length``.
+
+    ``world``: a pseudo-random phase per surface key; ``corner``: 0 (the
+    texture starts at the face's start); ``centre``: a tile edge at its middle.
+    """
+    if surface.anchor == "corner":
+        return 0.0
+    if surface.anchor == "centre":
+        return -length / 2
+    return hash_offset(key)
 
 
 def object_model(model: str, size_m, ppm: float, *, color: bool):
@@ -305,8 +387,9 @@ def build_atlas(scene: Scene, pixels_per_metre: float, *, color: bool = False, s
         grown = cv2.dilate(mask, np.ones((5, 5), np.uint8))
         rr, cc = np.nonzero(grown)
         r0, r1, c0, c1 = rr.min(), rr.max() + 1, cc.min(), cc.max() + 1
+        ax, ay = anchor_point(sp.ceiling, sp.polygon)
         tex = surface_texture(sp.ceiling, ppm, (r1 - r0, c1 - c0), color=color,
-                              offset=((c0 / ppm) + origin[0], (r0 / ppm) + origin[1]))
+                              offset=((c0 / ppm) + origin[0] - ax, (r0 / ppm) + origin[1] - ay))
         for obj in sp.ceiling_objects:
             _paste_object(tex, obj, ppm, (origin[0] + c0 / ppm, origin[1] + r0 / ppm), color=color)
         sel = grown[r0:r1, c0:c1].astype(bool) & (labels[r0:r1, c0:c1] == 0)
@@ -319,7 +402,8 @@ def build_atlas(scene: Scene, pixels_per_metre: float, *, color: bool = False, s
         w = int(math.ceil(length * ppm)) + 2 * PAD
         h = int(math.ceil((zt - zb) * ppm)) + 2 * PAD
         tex = surface_texture(surface, ppm, (h, w), color=color,
-                              offset=(-PAD / ppm + hash_offset(key), (-PAD / ppm) - zt))
+                              offset=(-PAD / ppm + strip_phase(surface, key, length),
+                                      (-PAD / ppm) - zt))
         for feat, s_centre in features:
             _paint_feature(tex, feat, s_centre, zt, ppm, color=color)
         _decorate(tex, decor, length, zt, ppm)

@@ -18,10 +18,15 @@ from kfcore.camera import wrap_angle
 from kfcore.sim.geometry import points_in_convex
 from kfcore.sim.scene_model import RunSpec, Scene, SceneError, Space, Step
 
-__all__ = ["Segment", "Trajectory", "plan_run", "coverage_waypoints", "sample_trajectory"]
+__all__ = ["Segment", "Trajectory", "plan_run", "coverage_waypoints", "sample_trajectory",
+           "frame_count", "MAX_FRAMES_PER_RUN"]
 
 #: Kidnap flags of a frame.
 NORMAL, PUT_DOWN, CARRIED = 0, 1, 2
+
+#: The most frames a run may produce (counting those taken while carried), about 18.5 hours
+#: at 3 frames/s; checked when the run is planned, before anything is rendered or written.
+MAX_FRAMES_PER_RUN = 200_000
 
 
 @dataclass(frozen=True)
@@ -241,7 +246,28 @@ def plan_run(scene: Scene, run: RunSpec) -> list[Segment]:
             x, y, h = tx, ty, float(wrap_angle(th))
     if not segs:
         raise _error(None, scene, f"run {run.name!r} does not move: its path is empty")
+    n = frame_count(t, run.fps)
+    if n > MAX_FRAMES_PER_RUN:
+        where = f"{scene.source}:{run.line}" if run.line and scene.source != "<dict>" else scene.source
+        raise SceneError(f"{where}: runs.{run.name}: the run would produce {_count(n)} frames "
+                         f"({_count(t)} s at {run.fps:g} frames/s); a run may produce at most "
+                         f"{MAX_FRAMES_PER_RUN:,} frames")
     return segs
+
+
+def frame_count(duration: float, fps: float) -> int:
+    """Frames sampled at ``k / fps`` over ``[0, duration]`` (the carried ones included).
+
+    Astronomical counts are clipped at 10**18 (they are refused anyway).
+    """
+    x = duration * fps
+    if not math.isfinite(x) or x > 1e18:
+        return 10**18
+    return int(math.floor(x + 1e-9)) + 1
+
+
+def _count(v: float) -> str:
+    return f"{v:,.0f}" if v < 1e9 else f"{v:.3g}"
 
 
 def sample_trajectory(scene: Scene, run: RunSpec, segments=None) -> Trajectory:
@@ -252,7 +278,10 @@ def sample_trajectory(scene: Scene, run: RunSpec, segments=None) -> Trajectory:
     """
     segs = list(segments if segments is not None else plan_run(scene, run))
     duration = segs[-1].t1
-    n = int(math.floor(duration * run.fps + 1e-9)) + 1
+    n = frame_count(duration, run.fps)
+    if n > MAX_FRAMES_PER_RUN:  # segments given by the caller, not planned here
+        raise SceneError(f"{scene.source}: runs.{run.name}: the run would produce {_count(n)} frames; "
+                         f"a run may produce at most {MAX_FRAMES_PER_RUN:,} frames")
     times = np.arange(n) / run.fps
     ends = np.array([s.t1 for s in segs])
     which = np.minimum(np.searchsorted(ends, times, side="right"), len(segs) - 1)

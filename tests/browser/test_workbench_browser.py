@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 import re
+import sys
 import time
+from urllib.parse import quote
 
 import cv2
 import numpy as np
@@ -11,6 +14,9 @@ import pytest
 from playwright.sync_api import expect
 
 from kfcore import Annotations
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "workbench"))
+from hostile_map import HOSTILE_NAME, PAYLOADS, XSS, make_hostile_map  # noqa: E402
 
 pytestmark = pytest.mark.browser
 
@@ -157,6 +163,11 @@ def test_bad_map_path_shows_the_message(server, new_page, artifacts_dir):
     msg = pg.locator(".kf-map-message")
     expect(msg).to_contain_text("cannot open /no/such/place/map.zarr", timeout=ACTION_TIMEOUT)
     expect(pg.locator(".kf-map-info")).to_contain_text(server.map_path.name)   # map kept
+    # outside the served folder: one message, whether the place exists or not
+    pg.locator(".kf-open-path input").fill("/etc/passwd")
+    pg.locator(".kf-open button").click()
+    expect(msg).to_contain_text("cannot open /etc/passwd: outside the served folder",
+                                timeout=ACTION_TIMEOUT)
     pg.screenshot(path=str(artifacts_dir / "workbench_maps_bad_path.png"), full_page=True)
     # a bad ?map= in the URL: the demo opens, with the message at the top
     q = new_page()
@@ -235,4 +246,38 @@ def test_run_to_end_keeps_the_page_responsive_and_can_be_cancelled(server, new_p
     expect(pg.locator(".kf-run-end button")).to_be_enabled(timeout=ACTION_TIMEOUT)
     pg.wait_for_timeout(800)
     pg.screenshot(path=str(artifacts_dir / "workbench_run_to_end.png"), full_page=True)
+    assert p.errors == [], p.errors
+
+
+def test_a_hostile_shared_map_runs_no_script(server, new_page, artifacts_dir):
+    """A map with HTML in its name, provenance and every annotation kind (valid and malformed),
+    opened by ?map= inside the served folder: no dialog, no <img>, the text shown literally."""
+    folder = server.map_path.parent / f"shared-{int(time.time() * 1000) % 100000}"
+    folder.mkdir()
+    hostile = make_hostile_map(server.demo.map_path, folder)
+    p = new_page()
+    pg = p.page
+    dialogs = []
+    pg.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
+    rel = hostile.path.relative_to(server.map_path.parent)
+    open_workbench(pg, server.url("?map=" + quote(str(rel), safe="")))
+    expect(pg.locator(".kf-header")).to_contain_text(HOSTILE_NAME, timeout=ACTION_TIMEOUT)
+    show_tab(pg, "Annotations")
+    table = pg.locator(".kf-ann-table")
+    expect(table).to_contain_text(f"{hostile.n_malformed} malformed annotation items skipped",
+                                  timeout=ACTION_TIMEOUT)
+    for payload in PAYLOADS:                      # label, sign names, notes: as text
+        expect(table).to_contain_text(payload, timeout=ACTION_TIMEOUT)
+    expect(table).to_contain_text(f"annotations/notes/{XSS}")       # a malformed item's folder
+    # what a user types is text too
+    pg.locator(".kf-note-input textarea").fill(PAYLOADS[1] + " typed")
+    pg.locator(".kf-note-add button").click()
+    expect(table).to_contain_text(PAYLOADS[1] + " typed", timeout=ACTION_TIMEOUT)
+    show_tab(pg, "Maps")
+    expect(pg.locator(".kf-map-info")).to_contain_text(PAYLOADS[1], timeout=ACTION_TIMEOUT)
+    expect(pg.locator(".kf-map-info")).to_contain_text(PAYLOADS[2])
+    pg.wait_for_timeout(2000)                     # time for any script to have run
+    pg.screenshot(path=str(artifacts_dir / "workbench_hostile_map.png"), full_page=True)
+    assert dialogs == [], dialogs
+    assert pg.locator("img[src='x'], img[src='y'], svg[onload]").count() == 0
     assert p.errors == [], p.errors

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import shlex
 import shutil
 import signal
 import subprocess
@@ -208,3 +209,61 @@ def test_ctrl_c_during_build_leaves_nothing(work, tmp_path):
         except (OSError, ValueError, IndexError):
             continue
         assert ppid != proc.pid
+
+
+# ----------------------------------------------------------------------------- pipes, Ctrl-C
+def _through_a_pipe(kf_args, reader, cwd):
+    """``kf ARGS | READER`` in bash (no pipefail): kf's exit status and the pipeline's stderr."""
+    kf = " ".join(shlex.quote(a) for a in [sys.executable, "-m", "kfcore.cli", *kf_args])
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}      # every print a write: the pipe breaks mid-way
+    done = subprocess.run(["bash", "-c", f"{kf} | {reader}; exit ${{PIPESTATUS[0]}}"],
+                          capture_output=True, text=True, cwd=cwd, env=env, timeout=120)
+    return done.returncode, done.stdout, done.stderr
+
+
+@pytest.mark.parametrize("command", ["info", "match"])
+def test_a_closed_pipe_ends_quietly(work, command):
+    repo = Path(__file__).resolve().parents[2]
+    frames = work / "study" / "frames"
+    args, n = ((["info", str(work / "map.zarr")], 2) if command == "info" else
+               (["match", str(frames / "000000.png"), str(frames / "000003.png")], 3))
+    code, out, err = _through_a_pipe(args, f"head -{n}", repo)
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert code in (0, 141), err              # 0 when kf wrote everything before head left
+    assert len(out.splitlines()) == n
+    # a reader gone before the first write (true reads nothing): the status says so, as git's
+    code, out, err = _through_a_pipe(args, "true", repo)
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert code == 141, err
+
+
+def test_ctrl_c_gives_130_also_when_the_command_stops_on_it(monkeypatch, capsys):
+    # kf serve stops its server on Ctrl-C and returns: the status is still the 130 of every command
+    import kfcore.cli.eval as eval_command
+
+    def stops_on_ctrl_c(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(10)
+        except KeyboardInterrupt:
+            return 0
+        return 0
+
+    monkeypatch.setattr(eval_command, "run", stops_on_ctrl_c)
+    before = signal.getsignal(signal.SIGINT)
+    assert main(["eval", "a.tum", "b.tum"]) == 130
+    assert capsys.readouterr().err.strip() == "kf eval: interrupted"
+    assert signal.getsignal(signal.SIGINT) is before     # the caller's handler is back
+
+
+def test_a_failed_demo_leaves_no_new_folder(tmp_path, monkeypatch, capsys):
+    import kfcore.cli.demo as demo_command
+
+    def fails(*args, **kwargs):
+        raise ValueError("the build failed")
+
+    monkeypatch.setattr(demo_command, "build_map", fails)   # after the runs were simulated
+    out = tmp_path / "demo"
+    assert main(["demo", "--quick", "--out", str(out), "--no-progress"]) == 2
+    assert "the build failed" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())

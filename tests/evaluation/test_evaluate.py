@@ -168,6 +168,7 @@ def test_carried_frames_are_not_counted():
     assert ev.share_localized == pytest.approx(0.5)
 
 
+@pytest.mark.bad_input
 def test_bad_files(tmp_path):
     with pytest.raises(FileNotFoundError, match="not found"):
         read_tum(tmp_path / "nope.tum")
@@ -185,3 +186,54 @@ def test_bad_files(tmp_path):
         read_frames_csv(tmp_path / "f.csv")
     with pytest.raises(ValueError, match="finite"):
         write_tum(tmp_path / "x.tum", [0.0], [[np.nan, 0, 0]])
+
+
+# -- the scene.yaml beside the ground truth is read safely (issue 12, item 3) -------------------
+def _alias_bomb() -> str:
+    lines = ["a0: &a0 [" + ", ".join(["lol"] * 9) + "]"]
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 9)]
+    return "\n".join(lines) + "\n"
+
+
+def _kf_eval(*args):
+    """``kf eval ARGS`` in a child process with its memory capped (a bomb that got through
+    would fail there instead of filling the machine); the timeout is a guard, not an assert."""
+    import resource
+    import subprocess
+    import sys
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+
+    return subprocess.run([sys.executable, "-m", "kfcore.cli", "eval", *map(str, args)],
+                          capture_output=True, text=True, timeout=300, preexec_fn=cap)
+
+
+@pytest.mark.bad_input
+@pytest.mark.parametrize("given", [False, True], ids=["beside the ground truth", "--scene"])
+def test_kf_eval_refuses_an_alias_bomb_scene(tmp_path, given):
+    t, poses = _walk(6)
+    write_tum(tmp_path / "groundtruth.tum", t, poses)
+    write_tum(tmp_path / "traj.tum", t, poses)
+    scene = tmp_path / ("scene.yaml" if not given else "other.yaml")
+    scene.write_text(_alias_bomb())
+    args = [tmp_path / "traj.tum", tmp_path / "groundtruth.tum"]
+    r = _kf_eval(*args, *(["--scene", scene] if given else []))
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.splitlines() == [f"kf eval: error: {scene}:1: YAML anchors and aliases are "
+                                     "not allowed here (&name, *name)"], r.stderr
+    assert r.stdout == ""
+
+
+@pytest.mark.bad_input
+def test_kf_eval_names_a_broken_scene_once(tmp_path, capsys):
+    from kfcore.cli import main
+
+    t, poses = _walk(6)
+    write_tum(tmp_path / "groundtruth.tum", t, poses)
+    write_tum(tmp_path / "traj.tum", t, poses)
+    (tmp_path / "scene.yaml").write_text("name: x\nspaces: [1, 2\n")
+    assert main(["eval", str(tmp_path / "traj.tum"), str(tmp_path / "groundtruth.tum")]) == 2
+    err = capsys.readouterr().err
+    assert err.count(str(tmp_path / "scene.yaml")) == 1 and len(err.splitlines()) == 1, err
+    assert f"{tmp_path / 'scene.yaml'}:3: not valid YAML" in err, err

@@ -114,6 +114,7 @@ def test_folder_sha256(folder, tmp_path):
     assert open_frames(other).sha256() != a
 
 
+@pytest.mark.bad_input
 def test_folder_of_different_sizes_names_the_first_offender(folder):
     assert cv2.imwrite(str(folder / "f7.png"), np.zeros((H + 2, W), np.uint8))
     assert cv2.imwrite(str(folder / "f9.png"), np.zeros((H, W + 1), np.uint8))
@@ -122,6 +123,7 @@ def test_folder_of_different_sizes_names_the_first_offender(folder):
         open_frames(folder)
 
 
+@pytest.mark.bad_input
 def test_folder_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such video file or image folder"):
         open_frames(tmp_path / "missing")
@@ -216,6 +218,7 @@ def test_video_sha256_is_the_file_hash(video):
     assert open_frames(video).sha256() == hashlib.sha256(video.read_bytes()).hexdigest()
 
 
+@pytest.mark.bad_input
 def test_video_errors(tmp_path):
     empty = tmp_path / "empty.mp4"
     empty.write_bytes(b"")
@@ -234,3 +237,75 @@ def test_video_errors(tmp_path):
     text.write_text("hello")
     with pytest.raises(ValueError, match="notes.txt: (cannot open the video|video has no frames)"):
         open_frames(text)
+
+
+# -- library chatter (issue 12, item 7): a bad frame is one line, a good one none --------------
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    import struct
+    import zlib
+
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def _damaged_png(good: bytes) -> bytes:
+    """``good`` with bytes of its image data flipped: libpng reports an IDAT CRC error."""
+    data = bytearray(good)
+    start = data.find(b"IDAT") + 8
+    data[start:start + 40] = bytes(b ^ 0x5A for b in data[start:start + 40])
+    return bytes(data)
+
+
+def _png_with_a_bad_iccp(good: bytes) -> bytes:
+    """``good`` with a truncated colour profile: libpng warns, the image still decodes."""
+    import zlib
+
+    end_of_ihdr = 8 + 25
+    return good[:end_of_ihdr] + _png_chunk(b"iCCP", b"bogus\0\0" + zlib.compress(b"x" * 50)) \
+        + good[end_of_ihdr:]
+
+
+@pytest.mark.bad_input
+def test_damaged_png_is_one_error_and_nothing_on_stderr(tmp_path, capfd):
+    d = tmp_path / "frames"
+    d.mkdir()
+    good = cv2.imencode(".png", frame(1))[1].tobytes()
+    (d / "0.png").write_bytes(good)
+    (d / "1.png").write_bytes(_damaged_png(good))
+    src = open_frames(d)
+    with pytest.raises(ValueError) as info:
+        list(src)
+    message = str(info.value)
+    assert message.startswith(f"{d / '1.png'}: not a readable image (libpng error: "), message
+    assert "\n" not in message
+    assert capfd.readouterr().err == ""
+
+
+def test_library_warnings_of_a_readable_png_are_kept_off_stderr(tmp_path, capfd):
+    from kfcore.io.frame_source import decode_image_quietly
+
+    good = cv2.imencode(".png", frame(2))[1].tobytes()
+    odd = _png_with_a_bad_iccp(good)
+    img, messages = decode_image_quietly(np.frombuffer(odd, np.uint8), cv2.IMREAD_GRAYSCALE)
+    np.testing.assert_array_equal(img, frame(2))
+    assert messages.startswith("libpng warning: iCCP"), messages
+    d = tmp_path / "frames"
+    d.mkdir()
+    (d / "0.png").write_bytes(odd)
+    np.testing.assert_array_equal(open_frames(d).read(0), frame(2))
+    assert capfd.readouterr().err == ""
+    # stderr is itself again afterwards (file descriptor 2 restored)
+    import os
+
+    os.write(2, b"after\n")
+    assert capfd.readouterr().err == "after\n"
+
+
+@pytest.mark.bad_input
+def test_truncated_video_is_one_error_and_nothing_on_stderr(tmp_path, capfd):
+    whole = tmp_path / "whole.mp4"
+    write_video(whole, 12)
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])   # no moov atom
+    with pytest.raises(ValueError, match="cut.mp4: (cannot open the video|video has no frames)"):
+        open_frames(cut)
+    assert capfd.readouterr().err == ""

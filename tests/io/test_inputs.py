@@ -127,6 +127,7 @@ def test_camera_yaml_before_scene_yaml_and_given_before_both(simulated, tmp_path
     assert inp.camera is CAMERA and inp.camera_source == "given"
 
 
+@pytest.mark.bad_input
 def test_missing_camera(tmp_path):
     folder = write_folder(tmp_path / "imgs")
     assert open_input(folder).camera is None
@@ -135,6 +136,7 @@ def test_missing_camera(tmp_path):
     one_line(info, tmp_path / "nope.yaml", "no such camera file")
 
 
+@pytest.mark.bad_input
 def test_bad_camera_file_beside_is_an_error(tmp_path):
     folder = write_folder(tmp_path / "imgs")
     (folder / "camera.yaml").write_text("fx: 1\n")
@@ -143,6 +145,7 @@ def test_bad_camera_file_beside_is_an_error(tmp_path):
     one_line(info, folder / "camera.yaml", "missing fy")
 
 
+@pytest.mark.bad_input
 def test_bad_camera_argument(tmp_path):
     folder = write_folder(tmp_path / "imgs")
     with pytest.raises(ValueError) as info:
@@ -151,6 +154,7 @@ def test_bad_camera_argument(tmp_path):
 
 
 @pytest.mark.parametrize("where", ["given Camera", "given file", "beside"])
+@pytest.mark.bad_input
 def test_conflicting_sizes(tmp_path, where):
     folder = write_folder(tmp_path / "imgs")
     big = Camera.from_fov(2 * W, 2 * H, ceiling_height=2.5)
@@ -169,12 +173,14 @@ def test_conflicting_sizes(tmp_path, where):
 
 
 # -- paths and companion files -----------------------------------------------------------------
+@pytest.mark.bad_input
 def test_missing_path(tmp_path):
     with pytest.raises(FileNotFoundError) as info:
         open_input(tmp_path / "nothing")
     one_line(info, tmp_path / "nothing", "no such file or folder")
 
 
+@pytest.mark.bad_input
 def test_unreadable_frames_are_one_line_errors(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError) as info:
@@ -186,6 +192,7 @@ def test_unreadable_frames_are_one_line_errors(tmp_path):
     one_line(info, tmp_path / "bad.mp4")
 
 
+@pytest.mark.bad_input
 def test_broken_frames_table_is_one_line_error(tmp_path):
     folder = write_folder(tmp_path / "run" / "imgs")
     (tmp_path / "run" / "frames.csv").write_text('a,b\n1,2\n"3,4\n')
@@ -210,6 +217,7 @@ def test_frames_table_and_timestamps(tmp_path):
     one_line(info, tmp_path / "none.csv", "not found")
 
 
+@pytest.mark.bad_input
 def test_timestamps_need_the_column(tmp_path):
     folder = write_folder(tmp_path / "run" / "imgs")
     (tmp_path / "run" / "frames.csv").write_text("index,x\n0,1\n")
@@ -228,3 +236,32 @@ def test_find_companion_files_takes_the_first_folder_holding_each(tmp_path):
     found = find_companion_files(a, b)
     assert found.frames_csv == a / "frames.csv" and found.groundtruth_tum == b / "groundtruth.tum"
     assert found.camera_yaml is None and found.scene_yaml is None
+
+
+# -- YAML beside the frames is read safely (issue 12, items 3 and 5) -----------------------
+def _alias_bomb() -> str:
+    lines = ["a0: &a0 [" + ", ".join(["x"] * 9) + "]"]
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 9)]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.bad_input
+@pytest.mark.parametrize("name", ["camera.yaml", "scene.yaml"])
+def test_alias_bomb_beside_the_frames_is_refused(tmp_path, name):
+    folder = write_folder(tmp_path / "imgs")
+    (folder / name).write_text(_alias_bomb())
+    with pytest.raises(ValueError) as info:
+        open_input(folder)
+    one_line(info, f"{folder / name}:1: ", "aliases are not allowed here")
+
+
+@pytest.mark.bad_input
+def test_impossible_camera_beside_the_frames_is_refused_before_reading_them(tmp_path, monkeypatch):
+    folder = write_folder(tmp_path / "imgs")
+    write_camera(folder / "camera.yaml", fx=1e300)
+    decoded = []
+    monkeypatch.setattr(FolderFrames, "_decode", lambda self, *a, **k: decoded.append(a))
+    with pytest.raises(ValueError) as info:
+        open_input(folder)
+    one_line(info, folder / "camera.yaml", "fx / ceiling_height", "more than the image width")
+    assert decoded == []

@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 import shutil
 import subprocess
 import sys
 import textwrap
+import threading
 
 import numpy as np
 import pytest
@@ -20,7 +22,8 @@ from kfcore.io.annotations import Annotations
 from kfcore.camera import Camera
 from kfcore.cli import main as kf_main
 from kfcore.keyframe_map import KeyframeMap, synthetic_keyframe_map
-from kfcore.io.store import SCHEMA_VERSION, StoreError, load_map, read_store_info, save_map
+from kfcore.io.store import (SCHEMA_VERSION, StoreError, load_map, read_store_info, save_map,
+                             verify_store)
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -126,6 +129,7 @@ def test_real_frames_round_trip(tmp_path, real_pairs_dir):
     assert loaded.images.std() > 10  # real texture, not a blank fill
 
 
+@pytest.mark.bad_input
 def test_save_rejects_an_inconsistent_map_and_writes_nothing(tmp_path, kmap):
     kmap.poses = kmap.poses[:-1]
     with pytest.raises(ValueError, match="poses must be"):
@@ -280,12 +284,61 @@ BAD_STORES = {
                       "truncated map store: keyframes/image has 8 of its 9 chunks"),
     "corrupt chunk": (_corrupt_chunk, "corrupt map store: cannot read keyframes/image"),
     "array metadata": (lambda p: (p / "links" / "src" / "zarr.json").write_text("[]"),
-                       "corrupt map store: cannot open links/src"),
+                       "corrupt map store: cannot open links/src/zarr.json"),
+    # issue 12.4: what `kf info` used to accept
+    "zero-byte chunk": (lambda p: (p / "keyframes" / "image" / "c.4.0.0").write_bytes(b""),
+                        "corrupt map store: cannot read keyframes/image/c.4.0.0 .*checksum"),
+    "deleted link chunk": (lambda p: (p / "links" / "n_points" / "c.0").unlink(),
+                           "truncated map store: links/n_points has 0 of its 1 chunks: "
+                           "links/n_points/c.0 is missing"),
+    "symlinked chunk": (lambda p: _symlink_to_copy(p, "keyframes/image/c.2.0.0"),
+                        "keyframes/image/c.2.0.0 is a symbolic link"),
+    "symlinked folder": (lambda p: _symlink_to_copy(p, "windows"), "windows is a symbolic link"),
+    "link to keyframe 99": (lambda p: _set_array(p, "links/dst", lambda a: np.where(a == a[0], 99, a)),
+                            r"inconsistent map store: links/dst\[0\] = 99 is not a keyframe"),
+    "truncated group metadata": (lambda p: _truncate(p / "links" / "zarr.json"),
+                                 "corrupt map store: cannot open links/zarr.json .not JSON"),
+    "missing group metadata": (lambda p: (p / "windows" / "zarr.json").unlink(),
+                               "truncated map store: windows/zarr.json is missing"),
+    "group is an array": (lambda p: _edit_json(p / "links" / "zarr.json",
+                                               lambda d: d.update(node_type="array")),
+                          "links/zarr.json describes an array"),
+    "bad params": (lambda p: _edit_root(p, lambda d: d["attributes"].update(params=[1, 2])),
+                   "the 'params' attribute in zarr.json is a list"),
+    "bad categories": (lambda p: _edit_json(p / "windows" / "reason_code" / "zarr.json",
+                                            lambda d: d["attributes"].update(categories=3)),
+                       "'categories' of windows/reason_code are not a list"),
+    "corrupt annotation": (lambda p: (p / "annotations" / "notes" / "zarr.json").write_text("{"),
+                           "cannot open annotations/notes/zarr.json"),
     "shapes": (_rewrite_pose, r"inconsistent map store: keyframes/pose has shape \(4, 3\), expected \(9, 3\)"),
     "offsets": (lambda p: _set_array(p, "windows/offsets", lambda a: a + 1), "windows/offsets do not split"),
     "records": (lambda p: _set_array(p, "links/dst", lambda a: a + 100), "inconsistent map store: links"),
     "reason code": (lambda p: _set_array(p, "windows/reason_code", lambda a: a + 50), "reason_code"),
 }
+
+
+def _symlink_to_copy(path: Path, rel: str) -> None:
+    """Replace ``rel`` by a symbolic link to an identical copy outside the store."""
+    target = path / rel
+    copy = path.parent / ("outside-" + rel.replace("/", "-"))
+    if target.is_dir():
+        shutil.copytree(target, copy)
+        shutil.rmtree(target)
+    else:
+        shutil.copy2(target, copy)
+        target.unlink()
+    target.symlink_to(copy)
+
+
+def _truncate(file: Path) -> None:
+    data = file.read_bytes()
+    file.write_bytes(data[: len(data) // 2])
+
+
+def _edit_json(file: Path, edit) -> None:
+    doc = json.loads(file.read_text())
+    edit(doc)
+    file.write_text(json.dumps(doc))
 
 
 def _set_array(path: Path, key: str, change) -> None:
@@ -295,6 +348,7 @@ def _set_array(path: Path, key: str, change) -> None:
     arr[...] = change(arr[...])
 
 
+@pytest.mark.bad_input
 @pytest.mark.parametrize("case", sorted(BAD_STORES))
 def test_load_says_what_is_wrong(saved, case):
     damage, message = BAD_STORES[case]
@@ -305,23 +359,29 @@ def test_load_says_what_is_wrong(saved, case):
     assert info.value.__cause__ is None  # the user sees one message, not a chain
 
 
-@pytest.mark.parametrize("case", ["foreign", "newer", "missing arrays", "shapes", "file"])
-def test_info_says_what_is_wrong(saved, case, capsys):
+@pytest.mark.bad_input
+@pytest.mark.parametrize("case", sorted(BAD_STORES))
+def test_info_refuses_what_load_refuses(saved, case, capsys):
+    """Issue 12.4: `kf info` runs load_map's whole check and prints its message on one line."""
     damage, message = BAD_STORES[case]
     damage(saved)
     with pytest.raises(StoreError, match=message):
         read_store_info(saved)
     assert kf_main(["info", str(saved)]) == 2
-    err = capsys.readouterr().err.strip()
+    captured = capsys.readouterr()
+    err = captured.err.strip()
     assert err.startswith("kf info: error: ") and "\n" not in err and "Traceback" not in err
+    assert re.search(message, err) and captured.out == ""
 
 
+@pytest.mark.bad_input
 def test_missing_store(tmp_path):
     with pytest.raises(StoreError, match="no such map store"):
         load_map(tmp_path / "nothing.zarr")
 
 
 # -- saving over things ----------------------------------------------------------------
+@pytest.mark.bad_input
 def test_existing_store_needs_overwrite(saved, kmap):
     with pytest.raises(StoreError, match="already exists; pass overwrite=True"):
         save_map(kmap, saved)
@@ -346,6 +406,7 @@ def test_overwrite_can_drop_annotations(saved, kmap):
     assert Annotations(saved).notes() == []
 
 
+@pytest.mark.bad_input
 @pytest.mark.parametrize("what", ["file", "foreign folder", "foreign zarr"])
 def test_overwrite_never_replaces_something_else(tmp_path, kmap, what):
     target = tmp_path / "thing"
@@ -476,6 +537,90 @@ def test_annotations_written_during_a_save_are_not_lost(saved, monkeypatch):
     assert after.labels() == {0: "room 2"}
 
 
+def test_the_full_check_is_not_fooled_by_annotations_written_meanwhile(saved):
+    """Items appear, change and vanish (hidden temporaries, renames) while a reader walks the store."""
+    ann = Annotations(saved, author="busy")
+    stop = threading.Event()
+    errors: list = []
+    rounds = [0]
+
+    def annotate():
+        try:
+            while not stop.is_set():
+                note = ann.add_note("flicker")
+                ann.set_label(1, "hall")
+                ann.remove_note(note)
+                ann.clear_label(1)
+                rounds[0] += 1
+        except Exception as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    writer = threading.Thread(target=annotate)
+    writer.start()
+    try:
+        checks = 0
+        while checks < 10 or rounds[0] < 2:  # the reads overlap at least two rounds of writes
+            assert verify_store(saved) == saved
+            checks += 1
+    finally:
+        stop.set()
+        writer.join(30)
+    assert errors == []
+
+
+def test_fallback_swap_loses_no_note_landing_in_the_aside_copy_after_the_scan(saved, monkeypatch):
+    """Issue 12.8: the window of the two-rename fallback, closed.
+
+    Between its two renames MAP.zarr is missing and ``resolve_store`` sends a
+    writer to the aside copy. This writer looks the store up right then, and
+    its note lands in the copy only after the carry-over scanned it: the old
+    code then deleted the copy with the note in it. Now the copy leaves the
+    aside name before the scan, so the late rename fails and the writer
+    writes again, into the new map.
+    """
+    monkeypatch.setenv("KFMAP_NO_RENAME_EXCHANGE", "1")
+    ann = Annotations(saved, author="workbench")
+    kept = ann.add_note("before the save")
+    real_rename, real_merge = os.rename, store_write.merge_items
+    at_rename, scanned, landed = threading.Event(), threading.Event(), threading.Event()
+    seen: dict = {}
+
+    def write_note():
+        seen["note"] = ann.add_note("written while MAP.zarr was missing")
+
+    writer = threading.Thread(target=write_note)
+
+    def rename(src, dst, *args, **kwargs):
+        if threading.current_thread() is writer and "gated" not in seen:
+            seen["gated"] = os.fspath(src)  # the note, complete, in the folder the writer found
+            at_rename.set()
+            scanned.wait(10)  # ... lands only after the carry-over scanned the old copy
+            try:
+                return real_rename(src, dst, *args, **kwargs)
+            finally:
+                landed.set()
+        out = real_rename(src, dst, *args, **kwargs)
+        if threading.current_thread() is not writer and ".kfmap-aside-" in os.fspath(dst):
+            writer.start()  # MAP.zarr is missing right now: the writer looks the store up
+            assert at_rename.wait(10), "the writer never reached its rename"
+        return out
+
+    def merge_then_let_the_writer_land(old, new, snapshot):
+        real_merge(old, new, snapshot)
+        scanned.set()
+        assert landed.wait(10)
+
+    monkeypatch.setattr(os, "rename", rename)
+    monkeypatch.setattr(store_write, "merge_items", merge_then_let_the_writer_land)
+    save_map(synthetic_keyframe_map(6, seed=1), saved, overwrite=True)
+    writer.join(10)
+    monkeypatch.undo()
+    assert ".kfmap-aside-" in seen["gated"]  # the writer did go to the aside copy
+    notes = sorted(n["id"] for n in Annotations(saved).notes())
+    assert notes == sorted([kept, seen["note"]])
+    assert hidden_entries(saved.parent) == []
+
+
 # -- info -------------------------------------------------------------------------------
 def test_read_store_info(saved, kmap):
     ann = Annotations(saved)
@@ -494,11 +639,24 @@ def test_read_store_info(saved, kmap):
     json.dumps(info)  # plain JSON
 
 
-def test_info_reads_no_image_chunk(saved, kmap):
+@pytest.mark.bad_input
+def test_info_refuses_damaged_image_chunks(saved, capsys):
+    """It used to read no image chunk and summarise a store load_map refuses (issue 12.4)."""
     for chunk in (saved / "keyframes" / "image").glob("c.*"):
-        if chunk.is_file():
-            chunk.write_bytes(b"broken")
-    assert read_store_info(saved)["n_keyframes"] == len(kmap)
+        chunk.write_bytes(b"broken")
+    with pytest.raises(StoreError, match="cannot read keyframes/image/c.0.0.0"):
+        read_store_info(saved)
+    assert kf_main(["info", str(saved)]) == 2
+    assert "keyframes/image/c.0.0.0" in capsys.readouterr().err
+
+
+def test_verify_store_checks_what_load_checks(saved):
+    assert verify_store(saved) == saved
+    (saved / "links" / "zarr.json").write_text('{"zarr_format": 3, "node_')
+    with pytest.raises(StoreError, match="cannot open links/zarr.json"):
+        verify_store(saved)
+    with pytest.raises(StoreError, match="cannot open links/zarr.json"):
+        load_map(saved)
 
 
 def test_kf_info_command(saved, capsys):

@@ -88,6 +88,13 @@ SAVER = textwrap.dedent("""
             if ".kfmap-aside-" in os.fspath(dst):
                 die()
         os.rename = rename
+    elif stage == "retired":            # fallback: the old tree has left the aside name
+        real_rename = os.rename
+        def rename(src, dst, *a, **k):
+            real_rename(src, dst, *a, **k)
+            if ".kfmap-aside-" in os.fspath(src) and ".kfmap-trash-" in os.fspath(dst):
+                die()
+        os.rename = rename
     print("writing", flush=True)
     store_write.save_map(kmap, target, overwrite=True)
     print("saved", flush=True)
@@ -186,6 +193,7 @@ def next_save_cleans_up(original, target: Path) -> None:
     ("merging", False, "new"),
     ("deleting-old", False, "new"),
     ("set-aside", True, "old"),
+    ("retired", True, "new"),
     ("deleting-old", True, "new"),
 ])
 def test_kill_at_each_step_of_a_save(original, small_new_map, tmp_path, stage, fallback, expected):

@@ -8,7 +8,8 @@ from scipy.ndimage import map_coordinates
 
 from kfcore.camera import Camera
 from kfcore.keyframe_map import KeyframeMap
-from kfcore.mapping.mosaic import Mosaic, frame_coverage, keyframe_footprints, make_mosaic
+from kfcore.mapping.mosaic import (MOSAIC_BYTES_PER_PIXEL, MOSAIC_MEMORY_BUDGET, Mosaic,
+                                   frame_coverage, keyframe_footprints, make_mosaic)
 from kfcore.sim.synthetic import CeilingCanvas, render_ceiling_view
 
 
@@ -85,3 +86,30 @@ def test_mosaic_max_side_and_bad_scale():
         make_mosaic(kmap, metres_per_pixel=-1.0)
     with pytest.raises(ValueError, match="segments"):
         make_mosaic(kmap, segments=[3])
+
+
+def test_the_memory_budget_is_the_size_worked_out_before_drawing():
+    _, _, kmap = _canvas_map()
+    mos = make_mosaic(kmap, metres_per_pixel=0.02)
+    h, w = mos.shape
+    needed = h * w * MOSAIC_BYTES_PER_PIXEL
+    again = make_mosaic(kmap, metres_per_pixel=0.02, memory_budget=needed)   # exactly enough
+    np.testing.assert_array_equal(again.image, mos.image)
+    with pytest.raises(ValueError, match=f"{w} x {h} pixels") as info:
+        make_mosaic(kmap, metres_per_pixel=0.02, memory_budget=needed - 1)
+    assert "--scale" in str(info.value) and "--max-side" in str(info.value)
+
+
+@pytest.mark.bad_input
+def test_a_mosaic_over_the_budget_is_refused_before_allocating():
+    import tracemalloc
+
+    _, _, kmap = _canvas_map()
+    tracemalloc.start()
+    try:
+        with pytest.raises(ValueError, match=r"GiB of memory, over the budget of 1\.0 GiB"):
+            make_mosaic(kmap, metres_per_pixel=1e-5, max_side=100_000)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < MOSAIC_MEMORY_BUDGET / 100, peak    # nothing of the refused size was allocated

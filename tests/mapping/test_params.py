@@ -27,7 +27,9 @@ def test_localizer_defaults_are_the_former_localizer_defaults():
     assert DEFAULT_MIN_SIMILARITY == 10.0
     assert LocalizerParams().to_dict() == {
         "min_similarity": 10.0, "shortlist": 8, "vote_features": 128, "vote_neighbours": 4,
-        "vote_max_distance": 64, "skip_by_bound": True, "max_searches": 3}
+        "vote_max_distance": 64, "skip_by_bound": True, "max_searches": 3,
+        # the place check (localized / ambiguous), added with the frame status
+        "ambiguity_ratio": 0.8, "place_separation_m": 0.5, "place_separation_deg": 30.0}
 
 
 # ----------------------------------------------------------------------------- validation

@@ -87,3 +87,45 @@ def test_hard_pair_agrees_with_an_independent_opencv_estimate(table, real_pairs_
         pytest.skip("the independent OpenCV estimate is not well supported on this build")
     reference = math.degrees(math.atan2(m[1, 0], m[0, 0]))
     assert abs(math.degrees(table[("pg5", "pg6")].fit.alpha) - reference) < 1.5
+
+
+@pytest.fixture(scope="module", params=[640, 320], ids=["width640", "width320"])
+def tables_with_and_without_checks(request, real_pairs_dir):
+    """Every pair at one working width, with the trust checks and with them turned off."""
+    cam = ceiling_pairs_camera()
+    params = MatchParams(working_width=request.param)
+    off = params.replace(min_support=0.0, min_ceiling_spread=0.0)
+    feats = {n: compute_features(read_frame(real_pairs_dir / f"{n}.png"), params, name=n)
+             for n in CEILING_FRAMES}
+    out = {}
+    for a, b in itertools.combinations(CEILING_FRAMES, 2):
+        out[(a, b)] = tuple(match(None, None, cam, p, features_a=feats[a], features_b=feats[b])
+                            for p in (params, off))
+    return request.param, out
+
+
+def test_every_non_pair_scores_zero_and_every_pair_keeps_its_score(tables_with_and_without_checks):
+    width, table = tables_with_and_without_checks
+    non_pairs = [k for k in table if k not in CEILING_PAIRS]
+    assert len(non_pairs) == 12
+    for key in non_pairs:
+        res, _ = table[key]
+        assert res.similarity == 0.0 and res.reason, (width, key, res.reason)
+    for key in CEILING_PAIRS:
+        res, off = table[key]
+        assert res.reason is None and res.similarity > 0, (width, key, res.reason)
+        assert res.similarity == off.similarity      # unchanged by the checks, to the bit
+        assert res.trust.support >= 2 * res.params.min_support, (width, key, res.trust)
+
+
+def test_the_non_pair_that_passed_before_is_rejected_as_bunched(tables_with_and_without_checks):
+    """pg2/pg5 at 640: 6 ceiling points bunched on the tile grid gave S ~ 23 before the checks
+    (at 320 the ceiling-point stage already finds too few)."""
+    width, table = tables_with_and_without_checks
+    res, off = table[("pg2", "pg5")]
+    if width == 320:
+        assert off.similarity == 0 and off.reason.startswith("too few ceiling points")
+        return
+    assert off.similarity > 20 and off.reason is None
+    assert res.reason.startswith("ceiling points bunched in one spot")
+    assert res.trust.bunched and res.trust.support < 0.02

@@ -25,7 +25,7 @@ def written(tmp_path_factory):
 def test_layout_and_frames(written):
     run, out = written
     assert sorted(p.name for p in out.iterdir()) == ["frames", "frames.csv", "groundtruth.tum",
-                                                      "scene.yaml", "video.mp4"]
+                                                      "odometry.tum", "scene.yaml", "video.mp4"]
     files = sorted((out / "frames").iterdir())
     assert [f.name for f in files] == [f"{i:06d}.png" for i in range(len(run))]
     for i in (0, len(run) // 2, len(run) - 1):
@@ -54,6 +54,24 @@ def test_tum_file_loads_in_evo(written):
     yaw = 2 * np.arctan2(q[:, 3], q[:, 0])
     assert np.allclose(np.angle(np.exp(1j * (yaw - g["heading"]))), 0, atol=1e-6)
     assert np.allclose(q[:, 1:3], 0)
+
+
+def test_odometry_file_is_the_runs_odometry_at_the_frames_timestamps(written):
+    from kfcore.io.tum import read_tum
+
+    run, out = written
+    odo = read_tum(out / "odometry.tum")
+    truth = read_tum(out / "groundtruth.tum")
+    assert np.array_equal(odo.timestamps, truth.timestamps)
+    assert np.allclose(odo.poses[:, :2], run.odometry.poses[:, :2], atol=2e-6)
+    assert np.allclose(np.angle(np.exp(1j * (odo.poses[:, 2] - run.odometry.poses[:, 2]))), 0,
+                       atol=1e-6)
+    # noisy by default: it starts on the ground truth and then drifts away from it
+    assert np.allclose(odo.poses[0], truth.poses[0], atol=1e-6)
+    assert 1e-4 < np.hypot(*(odo.poses[-1, :2] - truth.poses[-1, :2])) < 0.5
+    # scene.yaml records the odometry errors with the seed used
+    doc = yaml.safe_load((out / "scene.yaml").read_text())
+    assert doc["simulation"]["odometry"] == run.odometry_params.replace(seed=2).to_dict()
 
 
 def test_frames_csv_and_scene_yaml(written):

@@ -17,14 +17,24 @@ EXPECTED = {
     "tiny": {"study": (50, 100), "localize": (30, 100)},
     "paper-site": {"study": (1650, 1770), "localize": (300, 900)},
     "kidnap-site": {"study": (500, 1500), "localize": (100, 600)},
+    # the hard buildings of issue 9 (their hardness: tests/sim/test_sim_hard_presets.py;
+    # big-floor, 8,000 frames, is checked there without rendering a frame per run here)
+    "repeated-lamps": {"study": (950, 1050), "localize": (300, 400)},
+    "mirror-corridor": {"study": (1300, 1500), "localize": (200, 300)},
+    "twin-rooms": {"study": (2600, 2900), "localize": (330, 420)},
+    "faint-ceiling": {"study": (1700, 1900), "localize": (200, 280)},
 }
 
 
 def test_list_presets():
-    assert sim.list_presets() == ["kidnap-site", "paper-site", "tiny"]
+    assert sim.list_presets() == ["big-floor", "faint-ceiling", "kidnap-site", "mirror-corridor",
+                                  "paper-site", "repeated-lamps", "tiny", "twin-rooms"]
+    for name in sim.list_presets():  # `kf simulate --list` shows one line about each
+        assert sim.load_scene(name).description
 
 
-@pytest.mark.parametrize("name", ["tiny", "paper-site", "kidnap-site"])
+@pytest.mark.parametrize("name", ["tiny", "paper-site", "kidnap-site", "repeated-lamps",
+                                  "mirror-corridor", "twin-rooms", "faint-ceiling"])
 def test_every_preset_renders(name):
     """Every run of every preset: ground truth sane, a handful of frames render."""
     scene = sim.load_scene(name)

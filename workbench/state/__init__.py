@@ -3,7 +3,8 @@
 One module per state: :class:`Session` (what the user works on), and one
 state per view hanging off it -- :class:`PairState`, :class:`StepperState`,
 :class:`MapState`, :class:`AnnotationState`, :class:`LocalizationState` --
-plus :class:`MatchParamsMirror` (MatchParams as parameters, for ``pn.Param``).
+plus :class:`MatchParamsMirror` (MatchParams as parameters, for ``pn.Param``) and
+:func:`confine` (paths named by a served page, kept inside the served folder).
 Usable and testable headless: set a parameter, read the state.
 """
 
@@ -14,9 +15,10 @@ from workbench.state.maps import MapState
 from workbench.state.match_params_mirror import FIELD_NAMES, MatchParamsFields, MatchParamsMirror
 from workbench.state.messages import cannot_message, error_message
 from workbench.state.pair import PairState
+from workbench.state.paths import OUTSIDE, confine, is_inside
 from workbench.state.session import Session
 from workbench.state.stepper import StepperState
 
 __all__ = ["Session", "PairState", "StepperState", "MapState", "AnnotationState",
            "LocalizationState", "MatchParamsMirror", "MatchParamsFields", "FIELD_NAMES",
-           "BackgroundWork", "error_message", "cannot_message"]
+           "BackgroundWork", "error_message", "cannot_message", "confine", "is_inside", "OUTSIDE"]

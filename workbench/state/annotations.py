@@ -2,15 +2,26 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import param
 
 from kfcore import Annotations
+from kfcore.io import ANNOTATION_KINDS
 from workbench.state.maps import MapState
 from workbench.state.messages import error_message
+from workbench.state.paths import is_inside
 
 __all__ = ["AnnotationState"]
+
+
+def _check_no_link_out(store: Path) -> None:
+    """Refuse a served map whose annotation folders are links leading out of the map."""
+    for sub in ("annotations", *(f"annotations/{kind}" for kind in ANNOTATION_KINDS)):
+        if os.path.lexists(store / sub) and not is_inside(store, store / sub):
+            raise ValueError(f"the map's {sub} folder is a link leading out of the map: "
+                             "its annotations are neither shown nor written")
 
 
 class AnnotationState(param.Parameterized):
@@ -19,13 +30,18 @@ class AnnotationState(param.Parameterized):
     Reads are snapshots (:attr:`labels`, :attr:`decisions`, :attr:`signs`,
     :attr:`notes`); :meth:`refresh` re-reads the store, so another browser
     session's work shows up. Each write goes straight to the store through
-    :class:`kfcore.io.annotations.Annotations` (per-item nodes).
+    :class:`kfcore.io.annotations.Annotations` (per-item nodes). Malformed
+    items (a record the writer would not make: wrong types, a bad id, a
+    keyframe out of range) are never shown: they are listed in
+    :attr:`skipped`.
     """
 
     labels = param.Dict(default={}, doc="keyframe -> region name")
     decisions = param.Dict(default={}, doc="keyframe -> accepted (True) / rejected (False)")
     signs = param.List(default=[], doc="named ground-truth signs (dicts)")
     notes = param.List(default=[], doc="free-text notes (dicts)")
+    skipped = param.List(default=[], doc="malformed items left out: (item path in the store, "
+                                         "problem)")
     message = param.String(default="")
     ok = param.Boolean(default=True)
     version = param.Integer(default=0, doc="Bumped on every refresh.")
@@ -47,6 +63,8 @@ class AnnotationState(param.Parameterized):
         if path is None:
             return None
         if self._ann is None or self._bound_to != (path, self.author):
+            if self.maps.root is not None:
+                _check_no_link_out(Path(path))
             self._ann = Annotations(path, author=self.author or None)
             self._bound_to = (path, self.author)
         return self._ann
@@ -56,12 +74,15 @@ class AnnotationState(param.Parameterized):
         try:
             ann = self.store
             if ann is None:
-                self.param.update(labels={}, decisions={}, signs=[], notes=[],
+                self.param.update(labels={}, decisions={}, signs=[], notes=[], skipped=[],
                                   version=self.version + 1)
                 return
-            self.param.update(labels=dict(ann.labels()), decisions=dict(ann.decisions()),
-                              signs=list(ann.signs()), notes=list(ann.notes()),
-                              version=self.version + 1)
+            records = ann.to_records()      # one read of the store, validated item by item
+            self.param.update(
+                labels={int(r["keyframe"]): r["region"] for r in records["labels"]},
+                decisions={int(r["keyframe"]): bool(r["accepted"]) for r in records["decisions"]},
+                signs=list(records["signs"]), notes=list(records["notes"]),
+                skipped=list(records["skipped"]), version=self.version + 1)
         except Exception as exc:
             self.param.update(message=error_message(exc), ok=False)
 

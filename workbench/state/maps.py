@@ -1,4 +1,10 @@
-"""State of the open map store: open, save as and build (in a thread) (no Panel here)."""
+"""State of the open map store: open, save as and build (in a thread) (no Panel here).
+
+A served page sets :attr:`MapState.root`: every path it names (open, save as,
+build from, build to) is then confined to that folder by
+:func:`workbench.state.paths.confine`; a notebook leaves it None (its user is
+the user of the files).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +17,7 @@ from kfcore import Camera, Cancelled, build_map, load_map, make_mosaic, open_fra
 from workbench.frames import open_source
 from workbench.state.background import BackgroundWork
 from workbench.state.messages import cannot_message, error_message
+from workbench.state.paths import confine
 from workbench.state.session import Session
 
 __all__ = ["MapState"]
@@ -21,6 +28,9 @@ class MapState(BackgroundWork, param.Parameterized):
 
     Every failure (bad path, foreign or corrupt store, build error) sets
     :attr:`message` and leaves :attr:`kmap` and :attr:`path` as they were.
+    With :attr:`root` set, a path outside that folder is refused (the same
+    message whether or not it exists); the session's own map (chosen by
+    whoever started the server) opens wherever it is.
     """
 
     path = param.String(default=None, allow_None=True, doc="Path of the open map store.")
@@ -30,6 +40,9 @@ class MapState(BackgroundWork, param.Parameterized):
     building = param.Boolean(default=False)
     progress = param.Number(default=0.0, bounds=(0.0, 1.0))
     version = param.Integer(default=0, doc="Bumped whenever a new map is open.")
+    root = param.String(default=None, allow_None=True, constant=True,
+                        doc="Folder every path given to open / save as / build must be in "
+                            "(None: anywhere).")
 
     def __init__(self, session: Session | None = None, **params):
         """The map of ``session`` (its ``map_path`` is opened), or no map without a session."""
@@ -43,7 +56,18 @@ class MapState(BackgroundWork, param.Parameterized):
         #: event loop (e.g. ``doc.add_next_tick_callback``)
         self.dispatcher = lambda fn: fn()
         if session is not None and session.map_path and self.kmap is None:
-            self.open(session.map_path)
+            self._open(Path(str(session.map_path)).expanduser())
+
+    def _path(self, text, what: str) -> Path | None:
+        """The path ``text`` names (confined to :attr:`root` when set); None after a message."""
+        text = str(text).strip()
+        if self.root is None:
+            return Path(text).expanduser()
+        try:
+            return confine(self.root, text)
+        except ValueError as exc:
+            self._fail(cannot_message(what, text, exc))
+            return None
 
     def _fail(self, exc_or_text):
         text = exc_or_text if isinstance(exc_or_text, str) else error_message(exc_or_text)
@@ -61,7 +85,10 @@ class MapState(BackgroundWork, param.Parameterized):
         """Open ``path``; on failure keep the open map and set :attr:`message`."""
         if path is None or not str(path).strip():
             return self._fail("give the path of a map store (MAP.zarr)")
-        p = Path(str(path).strip()).expanduser()
+        p = self._path(path, "open")
+        return False if p is None else self._open(p)
+
+    def _open(self, p: Path) -> bool:
         try:
             kmap = load_map(p)
         except Exception as exc:
@@ -76,7 +103,9 @@ class MapState(BackgroundWork, param.Parameterized):
             return self._fail("no map is open")
         if path is None or not str(path).strip():
             return self._fail("give the path to save the map to (MAP.zarr)")
-        p = Path(str(path).strip()).expanduser()
+        p = self._path(path, "save to")
+        if p is None:
+            return False
         if self.path is not None and p.resolve() == Path(self.path).resolve():
             return self._fail(f"{p} is the open map: it is already saved")
         try:
@@ -157,8 +186,10 @@ class MapState(BackgroundWork, param.Parameterized):
             return self._fail("give the frames to build from (a folder or a video)")
         if not out_path or not str(out_path).strip():
             return self._fail("give where to save the new map (MAP.zarr)")
-        src = Path(str(source_path).strip()).expanduser()
-        out = Path(str(out_path).strip()).expanduser()
+        src = self._path(source_path, "build from")
+        out = None if src is None else self._path(out_path, "build")
+        if src is None or out is None:
+            return False
         if not src.exists():
             return self._fail(f"no such file or folder: {src}")
         if out.exists() and not overwrite:

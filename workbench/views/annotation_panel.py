@@ -170,10 +170,11 @@ class AnnotationPanel(View):
         self.mosaic_pane.object = self._plot_mosaic()
 
     def _records_html(self) -> str:
+        """The table of every annotation; every cell escaped (map data is shown as text)."""
         st = self.state
         rows = []
         for k, region in sorted(st.labels.items()):
-            rows.append(("label", f"keyframe {k}", html_escape(region), ""))
+            rows.append(("label", f"keyframe {k}", region, ""))
         for k, acc in sorted(st.decisions.items()):
             rows.append(("decision", f"keyframe {k}", "accepted" if acc else "rejected", ""))
         for s in st.signs:
@@ -181,18 +182,37 @@ class AnnotationPanel(View):
                      if s.get("u") is not None else
                      f"map ({s.get('x'):.2f}, {s.get('y'):.2f}) m" if s.get("x") is not None
                      else "")
-            rows.append(("sign", where, html_escape(s.get("name", "")), s.get("id", "")))
+            rows.append(("sign", where, s.get("name", ""), s.get("id", "")))
         for n in st.notes:
             where = "" if n.get("keyframe") is None else f"keyframe {n.get('keyframe')}"
-            rows.append(("note", where, html_escape(n.get("text", "")), n.get("id", "")))
+            rows.append(("note", where, n.get("text", ""), n.get("id", "")))
+        skipped = self._skipped_html()
         if not rows:
-            return "<i>no annotations yet</i>"
-        body = "".join(f"<tr class='kf-ann-row kf-ann-{k}'><td>{k}</td><td>{w}</td><td>{v}</td>"
-                       f"<td style='color:#888;font-size:11px'>{i}</td></tr>"
+            return skipped + "<i>no annotations yet</i>"
+        e = html_escape
+        body = "".join(f"<tr class='kf-ann-row kf-ann-{e(k)}'><td>{e(k)}</td><td>{e(w)}</td>"
+                       f"<td>{e(v)}</td><td style='color:#888;font-size:11px'>{e(i)}</td></tr>"
                        for k, w, v, i in rows)
-        return ("<table style='font-size:13px;border-collapse:collapse' cellpadding='3'>"
-                "<tr style='text-align:left'><th>kind</th><th>where</th><th>value</th>"
-                f"<th>id</th></tr>{body}</table>")
+        return (skipped + "<table style='font-size:13px;border-collapse:collapse' "
+                "cellpadding='3'><tr style='text-align:left'><th>kind</th><th>where</th>"
+                f"<th>value</th><th>id</th></tr>{body}</table>")
+
+    #: malformed items listed by name under the count (the rest are counted only)
+    SKIPPED_SHOWN = 5
+
+    def _skipped_html(self) -> str:
+        """``N malformed annotation items skipped`` and the first few, escaped ("" if none)."""
+        skipped = self.state.skipped
+        if not skipped:
+            return ""
+        n = len(skipped)
+        items = "".join(f"<li><code>{html_escape(path)}</code>: {html_escape(problem)}</li>"
+                        for path, problem in skipped[:self.SKIPPED_SHOWN])
+        more = f"<li>and {n - self.SKIPPED_SHOWN} more</li>" if n > self.SKIPPED_SHOWN else ""
+        return ("<div class='kf-ann-skipped' style='padding:6px 10px;margin-bottom:6px;"
+                "border-radius:4px;background:#fff3e0;color:#e65100;font-size:12px'>"
+                f"<b>{n} malformed annotation item{'' if n == 1 else 's'} skipped</b>"
+                f"<ul style='margin:2px 0 0 0'>{items}{more}</ul></div>")
 
     def _on_change(self, *events):
         st = self.state

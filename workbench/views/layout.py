@@ -25,11 +25,14 @@ class Workbench(View):
     title = param.String(default="kfmap workbench")
     notice = param.String(default="", doc="A problem to show above everything (e.g. a map "
                                           "that could not be opened).")
+    root = param.String(default=None, allow_None=True, constant=True,
+                        doc="The served folder: every path the page names stays inside it "
+                            "(None: anywhere, as in a notebook).")
 
     def __init__(self, *, localize_frames=None, localize_groundtruth=None, **params):
         super().__init__(**params)
         s = self.session
-        self.maps = MapState(s)
+        self.maps = MapState(s, root=self.root)
         self.pair_state = PairState(s)
         self.stepper_state = StepperState(s)
         self.annotation_state = AnnotationState(self.maps)

@@ -6,7 +6,7 @@ import numpy as np
 import panel as pn
 import param
 
-from workbench.state import MapState, Session
+from workbench.state import MapState, Session, is_inside
 from workbench.views.common import Poller, View, html_escape, run_later, status_html
 
 __all__ = ["MapsPanel"]
@@ -30,7 +30,8 @@ class MapsPanel(View):
                                              css_classes=["kf-save"])
         default_src = ""
         if m.session is not None and m.session.source_label and not \
-                m.session.source_label.startswith(("preset", "keyframes of")):
+                m.session.source_label.startswith(("preset", "keyframes of")) and \
+                (m.root is None or is_inside(m.root, m.session.source_label)):
             default_src = m.session.source_label
         self.build_source = pn.widgets.TextInput(label="build from frames (folder or video)",
                                                  value=default_src, width=420,
@@ -46,6 +47,11 @@ class MapsPanel(View):
         self.message = pn.pane.HTML("", css_classes=["kf-map-message"],
                                     sizing_mode="stretch_width")
         self.info = pn.pane.HTML("", css_classes=["kf-map-info"], sizing_mode="stretch_width")
+        self.root_note = pn.pane.HTML(
+            "" if m.root is None else
+            f"<div style='color:#555;font-size:12px'>paths are inside the served folder "
+            f"<code>{html_escape(m.root)}</code> (relative paths start there)</div>",
+            css_classes=["kf-served-root"], sizing_mode="stretch_width", visible=m.root is not None)
         self.open_button.on_click(lambda e: self._after(m.open(self._text(self.open_path))))
         self.save_button.on_click(lambda e: self._after(m.save_as(self._text(self.save_path))))
         self.build_button.on_click(self._build)
@@ -95,14 +101,14 @@ class MapsPanel(View):
                            f"{cam.ceiling_height:.2f} m"),
                 ("built from", prov.get("source_path")), ("created", prov.get("created")),
                 ("software", f"{prov.get('software', '')} {prov.get('software_version', '')}")]
-        body = "".join(f"<tr><td style='color:#555;padding-right:10px'>{k}</td>"
+        body = "".join(f"<tr><td style='color:#555;padding-right:10px'>{html_escape(k)}</td>"
                        f"<td class='kf-map-info-{k.replace(' ', '-')}'>{html_escape(v)}</td></tr>"
                        for k, v in rows)
         self.info.object = f"<h4>open map</h4><table style='font-size:13px'>{body}</table>"
 
     def __panel__(self):
         return pn.Column(
-            self.message, self.info,
+            self.message, self.info, self.root_note,
             pn.Row(self.open_path, self.open_button, align="end"),
             pn.Row(self.save_path, self.save_button, align="end"),
             pn.pane.Markdown("### Build a map"),
