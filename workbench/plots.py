@@ -24,6 +24,8 @@ import pandas as pd
 
 import holoviews.plotting.bokeh  # noqa: F401  (registers the Bokeh backend, no notebook output)
 
+from kfcore.evaluation import error_colour_limit
+
 hv.Store.set_current_backend("bokeh")  # also fills hv.opts.<Element> builders
 
 __all__ = [
@@ -485,7 +487,8 @@ def trajectory_plot(trajectory, *, keyframe_poses=None, mosaic=None, mosaic_boun
         extra.append(loc[["x", "y"]].to_numpy(float))
         if has_gt and "error_m" in df:
             err = loc["error_m"].to_numpy(float)
-            vmax = max_error_m or max(0.2, float(np.nanpercentile(err, 98)) if len(err) else 0.2)
+            # the bar spans the errors (as the report's does), not a fixed 0.2 m
+            vmax = max_error_m or error_colour_limit(err)[0]
             pts = hv.Points((loc["x"], loc["y"], err), kdims=["x", "y"], vdims=["error (m)"],
                             label="localized").opts(
                 color="error (m)", cmap="viridis", clim=(0, vmax), colorbar=True, size=5,

@@ -15,7 +15,7 @@ def register(subparsers) -> None:
         "simulate",
         help="render a simulated upward-looking camera run with ground truth",
         description="Render a run of a built-in preset or a scene file (YAML/JSON, schema in "
-                    "docs/scene-schema.md): frames/000000.png..., groundtruth.tum, frames.csv, "
+                    "docs/scene-schema.md): frames/000000.png..., groundtruth.tum, odometry.tum, frames.csv, "
                     "scene.yaml, and video.mp4 with --video.",
     )
     p.add_argument("scene", nargs="?", metavar="PRESET_OR_SCENE.yaml",

@@ -8,10 +8,11 @@ from kfcore.evaluation.evaluate import (  # noqa: F401
 )
 from kfcore.evaluation.report import (  # noqa: F401
     MethodResult, write_report, comparison_table, comparison_text,
+    error_colour_limit,
 )
 
 __all__ = [
     "associate", "Evaluation", "RegionStats", "evaluate", "evaluate_files",
     "read_frames_csv", "region_lookup", "MethodResult", "write_report", "comparison_table",
-    "comparison_text",
+    "comparison_text", "error_colour_limit",
 ]

@@ -26,7 +26,8 @@ import numpy as np
 from kfcore.mapping.params import LocalizerParams
 from kfcore.parameters import field_rule
 
-__all__ = ["MethodResult", "write_report", "comparison_table", "comparison_text"]
+__all__ = ["MethodResult", "write_report", "comparison_table", "comparison_text",
+           "error_colour_limit"]
 
 #: the keyframe rule's ratio when a map does not record it (``params["keyframes"]["ratio"]``)
 DEFAULT_RULE_RATIO = 0.5

@@ -114,3 +114,13 @@ def test_keyframe_similarity_bars():
     np.testing.assert_allclose(bars.dimension_values("S1"), [1.0, 5.0, 2.0])
     assert outline.dimension_values("keyframe").tolist() == [1.55]
     _render(ov)
+
+
+def test_trajectory_colour_bar_spans_the_errors():
+    """Errors of at most 0.033 m get a bar that ends near 0.033 m, not at a fixed 0.2 m."""
+    err = np.linspace(0.0, 0.033, 40)
+    traj = pd.DataFrame({"x": err, "y": err, "localized": True, "true_x": err, "true_y": err,
+                         "error_m": err})
+    points = [e for e in plots.trajectory_plot(traj) if e.label == "localized"][0]
+    low, high = points.opts.get().kwargs["clim"]
+    assert low == 0 and 0.033 <= high <= 0.05
