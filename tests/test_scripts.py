@@ -11,12 +11,15 @@ import os
 from pathlib import Path
 import re
 import subprocess
+import sys
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 LINK_KF = REPO / "scripts" / "link-kf"
-VENV = REPO / ".venv"
+#: the virtual environment running these tests (scripts/test: the checkout's .venv), whose kf
+#: the link must reach
+VENV = Path(sys.prefix)
 SYSTEM_PATH = "/usr/bin:/bin"
 
 
@@ -48,11 +51,10 @@ def home(tmp_path) -> Path:
     return h
 
 
-@pytest.mark.skipif(not (VENV / "bin" / "kf").is_file(), reason="no .venv/bin/kf in this clone")
 def test_link_puts_the_real_kf_on_the_path(tmp_path, home):
     bin_dir = tmp_path / "bin"
     path = f"{bin_dir}:{SYSTEM_PATH}"
-    res = _link_kf(path=path, home=home, bin_dir=str(bin_dir))
+    res = _link_kf(path=path, home=home, bin_dir=str(bin_dir), venv=VENV)
     assert res.returncode == 0, res.stderr
     link = bin_dir / "kf"
     assert link.is_symlink() and os.readlink(link) == str(VENV.resolve() / "bin" / "kf")
@@ -63,7 +65,7 @@ def test_link_puts_the_real_kf_on_the_path(tmp_path, home):
     assert run.returncode == 0, run.stderr
     assert run.stdout.startswith("kf ")
     # a second run finds it in place and says nothing
-    again = _link_kf(path=path, home=home, bin_dir=str(bin_dir))
+    again = _link_kf(path=path, home=home, bin_dir=str(bin_dir), venv=VENV)
     assert again.returncode == 0 and again.stdout == ""
     assert os.readlink(link) == str(VENV.resolve() / "bin" / "kf")
 

@@ -16,8 +16,21 @@ class BackgroundWork:
 
     _join_timeout_s = 60.0
 
-    def _start_thread(self, target, args, *, name: str, wait: bool) -> threading.Thread:
-        self._thread = threading.Thread(target=target, args=args, daemon=True, name=name)
+    def _start_thread(self, target, args, *, name: str, wait: bool, busy: str = "running",
+                      on_done=None) -> threading.Thread:
+        """Run ``target(*args)`` in a daemon thread; when it ends, however it ends, the
+        ``busy`` flag parameter goes back to False and ``on_done()`` is called (from the
+        worker thread). ``target`` turns its own errors into the state's message."""
+
+        def work():
+            try:
+                target(*args)
+            finally:
+                setattr(self, busy, False)
+                if on_done is not None:
+                    on_done()
+
+        self._thread = threading.Thread(target=work, daemon=True, name=name)
         self._thread.start()
         if wait:
             self._thread.join()

@@ -143,7 +143,7 @@ class LocalizationState(BackgroundWork, param.Parameterized):
             traj["error_m"] = np.hypot(traj["x"] - traj["true_x"], traj["y"] - traj["true_y"])
         return traj
 
-    def _run(self, frames, groundtruth, on_done):
+    def _run(self, frames, groundtruth):
         try:
             loc = self.localizer
 
@@ -169,10 +169,6 @@ class LocalizationState(BackgroundWork, param.Parameterized):
             self.message = "localization cancelled"
         except Exception as exc:
             self.message = error_message(exc)
-        finally:
-            self.running = False
-            if on_done is not None:
-                on_done()
 
     def run(self, frames: FrameStore | None = None, *, groundtruth=None, wait: bool = False,
             on_done=None):
@@ -187,5 +183,5 @@ class LocalizationState(BackgroundWork, param.Parameterized):
             self.groundtruth if frames is self.frames else None)
         self._cancel.clear()
         self.param.update(running=True, progress=0.0, message="localizing...")
-        return self._start_thread(self._run, (frames, gt, on_done), name="kf-localize",
-                                  wait=wait)
+        return self._start_thread(self._run, (frames, gt), name="kf-localize", wait=wait,
+                                  on_done=on_done)

@@ -125,7 +125,7 @@ class MapState(BackgroundWork, param.Parameterized):
         return self._mosaic
 
     # -- build in the background ---------------------------------------------
-    def _build(self, source_path, out_path, camera, params, overwrite, on_done):
+    def _build(self, source_path, out_path, camera, params, overwrite):
         try:
             info = open_source(source_path, camera=camera)
             cam = camera or info.camera
@@ -169,10 +169,6 @@ class MapState(BackgroundWork, param.Parameterized):
                 self._fail("build cancelled: the open map is unchanged")
             else:
                 self._fail(f"cannot build the map: {error_message(exc)}")
-        finally:
-            self.building = False
-            if on_done is not None:
-                on_done()
 
     def build(self, source_path, out_path, *, camera: Camera | None = None, params=None,
               overwrite: bool = False, wait: bool = False, on_done=None) -> bool:
@@ -201,6 +197,6 @@ class MapState(BackgroundWork, param.Parameterized):
         self._cancel.clear()
         self.param.update(building=True, progress=0.0, message=f"building {out} from {src}...",
                           ok=True)
-        self._start_thread(self._build, (src, out, camera, params, overwrite, on_done),
-                           name="kf-map-build", wait=wait)
+        self._start_thread(self._build, (src, out, camera, params, overwrite),
+                           name="kf-map-build", wait=wait, busy="building", on_done=on_done)
         return True

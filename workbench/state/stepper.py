@@ -138,7 +138,7 @@ class StepperState(BackgroundWork, param.Parameterized):
         self.position = int(position)
 
     # -- run to the end -------------------------------------------------------
-    def _run(self, on_done):
+    def _run(self):
         try:
             while not self._cancel.is_set():
                 if not self._advance():
@@ -151,10 +151,6 @@ class StepperState(BackgroundWork, param.Parameterized):
                                   message=f"done: {len(self.steps)} keyframes")
         except Exception as exc:
             self.message = error_message(exc)
-        finally:
-            self.running = False
-            if on_done is not None:
-                on_done()
 
     def run_to_end(self, *, wait: bool = False, on_done=None) -> threading.Thread | None:
         """Continue the extraction to the end of the video in a background thread.
@@ -174,4 +170,5 @@ class StepperState(BackgroundWork, param.Parameterized):
             return None
         self._cancel.clear()
         self.param.update(running=True, message="running to the end...")
-        return self._start_thread(self._run, (on_done,), name="kf-stepper-run", wait=wait)
+        return self._start_thread(self._run, (), name="kf-stepper-run", wait=wait,
+                                  on_done=on_done)
