@@ -41,7 +41,7 @@ from kfcore.io import (
 from kfcore.mapping import (
     DEFAULT_MIN_SIMILARITY, Cancelled, FeatureOnlyLocalizer, FrameLocalization, KeyframeExtraction,
     LocalizationRun, Localizer, LocalizerParams, Mosaic, PoseGraphParams, build_map, every_k_map, extract_keyframes, iter_windows,
-    localize_frames, make_mosaic, refine_poses, select_next_keyframe,
+    localize_frames, make_mosaic, refine_poses, select_next_keyframe, TrackerParams, track_frames,
 )
 from kfcore.evaluation import evaluate, evaluate_files
 
@@ -66,7 +66,7 @@ __all__ = [
     "select_next_keyframe", "Mosaic", "build_map", "make_mosaic", "refine_poses",
     "FrameLocalization", "LocalizationRun", "Localizer", "localize_frames",
     "FeatureOnlyLocalizer", "every_k_map", "PoseGraphParams", "LocalizerParams",
-    "DEFAULT_MIN_SIMILARITY",
+    "DEFAULT_MIN_SIMILARITY", "TrackerParams", "track_frames",
     # evaluation
     "evaluate", "evaluate_files",
 ]

@@ -14,7 +14,8 @@ Contract checked by :meth:`KeyframeMap.validate`
 - ``poses`` is ``(K, 3)`` float64, finite.
 - ``segments`` is ``(K,)`` int32, starting at 0 and growing by 0 or 1 from one
   keyframe to the next.
-- a link joins two keyframes of the same segment, with a finite relative pose,
+- a verified chain link joins two keyframes of the same segment (anchors and
+  closures may join segments an anchor put in one frame), with a finite relative pose,
   ``n_points >= 0``, finite non-negative ``residual_px`` and finite
   ``similarity``.
 - a window refers to an existing keyframe, its ``frame_indices`` and
@@ -44,8 +45,12 @@ __all__ = [
     "KeyframeMap",
     "make_provenance",
     "WINDOW_REASONS",
+    "LINK_KINDS",
     "synthetic_keyframe_map",
 ]
+
+#: The kinds of link a map holds.
+LINK_KINDS = ("chain", "closure", "anchor")
 
 #: The reasons keyframe extraction gives for its choice (other strings are allowed).
 WINDOW_REASONS = (
@@ -99,6 +104,14 @@ class SimilarityWindow:
     reason : str
         Why that frame was chosen, e.g. ``"last >= 0.5 S_max after S_max"``,
         ``"window end"``, ``"break: S_max = 0"``, ``"end of video"``.
+    continuous : numpy.ndarray, shape (n,) bool, or None
+        Whether each frame's fit continues the path from the keyframe
+        (:mod:`kfcore.mapping.continuity`); the rule chose only among those.
+        ``None``: not checked (a map made before the check, or with it off).
+    check : str or None
+        The verification decision of the window: ``"verified: ..."`` when the
+        chosen frame is continuous with the frames it spans, otherwise what
+        the check rejected (``None``: not checked).
     """
 
     keyframe: int
@@ -107,6 +120,8 @@ class SimilarityWindow:
     s_max: float
     chosen_frame: int | None
     reason: str
+    continuous: np.ndarray | None = None
+    check: str | None = None
 
     def __post_init__(self):
         self.keyframe = _as_int(self.keyframe, "SimilarityWindow.keyframe")
@@ -121,6 +136,10 @@ class SimilarityWindow:
         self.chosen_frame = _int_or_none(self.chosen_frame, "SimilarityWindow.chosen_frame")
         if not isinstance(self.reason, str):
             raise ValueError(f"SimilarityWindow.reason must be a string, got {self.reason!r}")
+        if self.continuous is not None:
+            self.continuous = np.asarray(self.continuous, dtype=bool).reshape(-1)
+        if self.check is not None and not isinstance(self.check, str):
+            raise ValueError(f"SimilarityWindow.check must be a string or None, got {self.check!r}")
 
 
 @dataclass
@@ -140,6 +159,15 @@ class MapLink:
         RMS residual of the rigid fit, pixels.
     similarity : float
         Similarity ``S`` of the two keyframes.
+    kind : str
+        ``"chain"`` (consecutive keyframes, from extraction), ``"closure"``
+        (a loop closure) or ``"anchor"`` (joins a segment to an earlier one).
+    verified : bool
+        The link passed its checks and constrains the poses; a link that did
+        not is kept in the map (``False``) with ``note`` saying why, and is
+        not used.
+    note : str or None
+        How it was verified, or why it was rejected.
     """
 
     src: int
@@ -148,6 +176,9 @@ class MapLink:
     n_points: int
     residual_px: float
     similarity: float
+    kind: str | None = None
+    verified: bool = True
+    note: str | None = None
 
     def __post_init__(self):
         self.src = _as_int(self.src, "MapLink.src")
@@ -156,6 +187,15 @@ class MapLink:
         self.n_points = _as_int(self.n_points, "MapLink.n_points")
         self.residual_px = _as_float(self.residual_px, "MapLink.residual_px")
         self.similarity = _as_float(self.similarity, "MapLink.similarity")
+        if self.kind is None:
+            self.kind = "chain" if self.dst == self.src + 1 else "closure"
+        if self.kind not in LINK_KINDS:
+            raise ValueError(f"MapLink.kind must be one of {LINK_KINDS}, got {self.kind!r}")
+        if not isinstance(self.verified, (bool, np.bool_)):
+            raise ValueError(f"MapLink.verified must be True or False, got {self.verified!r}")
+        self.verified = bool(self.verified)
+        if self.note is not None and not isinstance(self.note, str):
+            raise ValueError(f"MapLink.note must be a string or None, got {self.note!r}")
 
 
 @dataclass(frozen=True)
@@ -247,6 +287,11 @@ class KeyframeMap:
     provenance : dict
         Source path and sha256, software version, creation time, command
         (see :func:`make_provenance`), plain JSON.
+    covariances : numpy.ndarray, shape (K, 3, 3), float64, or None
+        Covariance of each keyframe pose (x, y, heading; m^2, rad^2) from the
+        pose graph, relative to the first keyframe of its segment's anchor
+        (:mod:`kfcore.mapping.pose_graph`); ``None``: not known (maps made
+        before it was computed).
     """
 
     camera: Camera
@@ -258,6 +303,7 @@ class KeyframeMap:
     windows: list[SimilarityWindow] = field(default_factory=list)
     params: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
+    covariances: np.ndarray | None = None
 
     def __post_init__(self):
         self.images = np.asarray(self.images)
@@ -272,6 +318,8 @@ class KeyframeMap:
             self.segments = self.segments.astype(np.int32, copy=False)
         self.links = list(self.links)
         self.windows = list(self.windows)
+        if self.covariances is not None:
+            self.covariances = np.asarray(self.covariances, dtype=np.float64)
 
     # -- convenience ------------------------------------------------------------
     def __len__(self) -> int:
@@ -351,7 +399,7 @@ class KeyframeMap:
                     raise ValueError(f"links[{j}].{end} = {idx} is not a keyframe (0..{k - 1})")
             if link.src == link.dst:
                 raise ValueError(f"links[{j}] joins keyframe {link.src} to itself")
-            if s[link.src] != s[link.dst]:
+            if s[link.src] != s[link.dst] and link.verified and link.kind == "chain":
                 raise ValueError(f"links[{j}] joins keyframes {link.src} and {link.dst} of "
                                  f"different segments ({int(s[link.src])} and {int(s[link.dst])})")
             if link.relative_pose.shape != (3,) or not np.isfinite(link.relative_pose).all():
@@ -380,9 +428,33 @@ class KeyframeMap:
             if win.chosen_frame is not None and win.chosen_frame not in set(win.frame_indices.tolist()):
                 raise ValueError(f"windows[{j}].chosen_frame = {win.chosen_frame} is not one of the "
                                  "frames the window compared")
+        for j, win in enumerate(self.windows):
+            if win.continuous is not None and win.continuous.shape != win.similarity.shape:
+                raise ValueError(f"windows[{j}].continuous has {win.continuous.size} values for "
+                                 f"{win.similarity.size} frames")
+        cov = self.covariances
+        if cov is not None:
+            if cov.shape != (k, 3, 3):
+                raise ValueError(f"covariances must be ({k}, 3, 3), got shape {cov.shape}")
+            finite = np.isfinite(cov).all(axis=(1, 2))
+            diag = np.diagonal(cov, axis1=1, axis2=2)
+            if (diag[finite] < 0).any():
+                raise ValueError("covariances have a negative variance at keyframe "
+                                 f"{int(np.flatnonzero(finite & (diag < 0).any(1))[0])}")
         _check_json(self.params, "params")
         _check_json(self.provenance, "provenance")
         return self
+
+    # -- what the map's links say --------------------------------------------------
+    @property
+    def used_links(self) -> list:
+        """The links that constrain the poses (``verified``)."""
+        return [link for link in self.links if link.verified]
+
+    @property
+    def rejected_links(self) -> list:
+        """The links kept for the record but not used (not ``verified``)."""
+        return [link for link in self.links if not link.verified]
 
 
 def synthetic_keyframe_map(n_keyframes: int = 12, *, camera: Camera | None = None,

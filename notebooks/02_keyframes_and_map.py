@@ -268,7 +268,7 @@ kf = kf.assign_coords(pose_component=kf.pose.attrs["components"])
 links_ds = xr.open_zarr(str(map_path), group="links", consolidated=False)
 windows_ds = xr.open_dataset(str(map_path), group="windows", engine="zarr", consolidated=False)
 assert dict(kf.sizes) == {"keyframe": len(kmap), "row": camera.height, "col": camera.width,
-                          "pose_component": 3}
+                          "pose_component": 3, "pose_component_2": 3}
 assert np.allclose(kf.pose.sel(pose_component="x").values, kmap.poses[:, 0])
 print(kf)
 print(links_ds)

@@ -183,7 +183,7 @@ def test_02_keyframes_and_map(kernel_specs, tmp_path, capsys):
     assert s["keyframe_error_max_m"] < 0.15
     assert s["zarr_images_shape"] == [s["keyframes"], 240, 320]
     assert s["xarray_dims"] == {"keyframe": s["keyframes"], "row": 240, "col": 320,
-                                "pose_component": 3}
+                                "pose_component": 3, "pose_component_2": 3}
     assert s["mosaic_shape"][0] > 240 and s["mosaic_shape"][1] > 320
     # the store it wrote is a map kfcore reads back, in the notebook's output folder
     map_path = Path(s["map_path"])

@@ -7,10 +7,14 @@ Two layers, as in the HoloViz habit of keeping state apart from views:
   ``MapState``, ``AnnotationState``, ``LocalizationState``, and
   ``MatchParamsMirror``, the matching parameters as parameters). They are
   usable and testable headless: set a parameter, read the state.
-* :mod:`workbench.plots` -- HoloViews element builders (one figure each).
+* :mod:`workbench.plots` -- HoloViews element builders (one figure each);
+  :mod:`workbench.status_plots` (a localization run by frame status) and
+  :mod:`workbench.trust_plots` (a map with its links by verdict, uncertainty
+  ellipses and unanchored segments) beside it.
 * :mod:`workbench.views` -- thin ``pn.viewable.Viewer`` classes that show the
-  state with those plots (``PairInspector``, ``KeyframeStepper``, ``MapView``,
-  ``SimilarityCurves``, ``AnnotationPanel``, ``MapsPanel`` and ``Workbench``),
+  state with those plots (``PairInspector``, ``KeyframeStepper``, ``MapView``
+  (with its ``LocalizationView``), ``SimilarityCurves``, ``AnnotationPanel``,
+  ``MapsPanel`` and ``Workbench``),
   one module each. The app (``apps/workbench.py``) and the notebooks show the
   same objects.
 

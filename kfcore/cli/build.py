@@ -17,6 +17,7 @@ import argparse
 import dataclasses
 import math
 import shlex
+from pathlib import Path
 import sys
 
 import numpy as np
@@ -24,7 +25,7 @@ import numpy as np
 from kfcore import Camera
 from kfcore.cli import UserError, arguments
 from kfcore.io import Input, open_input, save_map
-from kfcore.mapping import build_map
+from kfcore.mapping import build_map, map_health, read_odometry
 from kfcore.matching import MatchParams, check_frame_matches_camera
 
 __all__ = ["register", "run", "add_camera_arguments", "camera_flags", "open_command_input", "parse_pose",
@@ -186,6 +187,10 @@ def register(subparsers) -> None:
     p.add_argument("--origin", metavar="X,Y,HEADING", type=arguments.pose,
                    help="pose of the first keyframe (default: the first pose of a simulator "
                         "frames.csv beside the frames, else 0,0,0)")
+    p.add_argument("--odometry", metavar="FILE.tum", type=Path,
+                   help="wheel odometry, one TUM pose per frame (the simulator writes "
+                        "odometry.tum): verifies the links and measures the metric scale of "
+                        "every place (rooms whose ceiling is not the camera file's height)")
     p.add_argument("--features", choices=("orb", "sift"), help="feature type (default orb)")
     p.add_argument("--n-features", dest="n_features",
                    type=arguments.from_rule(MatchParams, "n_features"),
@@ -199,6 +204,7 @@ def _command_line(args) -> str:
     parts = ["kf", "build", str(args.input), "--out", str(args.out), "--window",
              str(args.window), "--ratio", str(args.ratio), "--workers", str(args.workers)]
     for flag, value in (("--camera", args.camera), ("--origin", args.origin),
+                        ("--odometry", args.odometry),
                         ("--features", args.features), ("--n-features", args.n_features)):
         if value is not None:
             parts += [flag, str(value)]
@@ -207,6 +213,23 @@ def _command_line(args) -> str:
         if v is not None:
             parts += [f"--{k.replace('_', '-')}", str(v)]
     return " ".join(shlex.quote(p) for p in parts)
+
+
+def _read_odometry(args, found):
+    """The ``--odometry`` file read against the frames, or None; a UserError when it does not fit."""
+    if args.odometry is None:
+        return None
+    n = found.frames.n_frames
+    if n is None:
+        raise UserError("--odometry needs a frame source whose length is known (an image "
+                        "folder or a simulator output), to check one pose per frame")
+    stamps = None
+    if found.frames_table is not None and "timestamp" in found.frames_table.columns:
+        stamps = found.frames_table["timestamp"].to_numpy(float)
+    try:
+        return read_odometry(args.odometry, n_frames=n, frame_timestamps=stamps)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"--odometry: {exc}") from None
 
 
 def run(args) -> int:
@@ -220,17 +243,23 @@ def run(args) -> int:
     else:
         origin, origin_from = np.zeros(3), "default"
     params = match_params_from_args(args)
+    odometry = _read_odometry(args, found)
     progress = not args.no_progress
     print(f"kf build: {found.frames_path} ({len(source) if source.n_frames else '?'} frames), "
           f"camera from {where}, origin {origin.round(3).tolist()} ({origin_from})",
           file=sys.stderr)
     kmap = build_map(source, camera, params, window=args.window, ratio=args.ratio,
                      workers=args.workers, origin=origin, tqdm_bar=progress,
-                     source_path=found.frames_path,
+                     source_path=found.frames_path, odometry=odometry,
                      command=_command_line(args))
     save_map(kmap, args.out, overwrite=True, progress=progress)
     n = int(kmap.provenance.get("frames_read", 0))
     share = 100.0 * len(kmap) / n if n else float("nan")
-    print(f"{len(kmap)} keyframes from {n} frames ({share:.1f} %), {kmap.n_segments} segment(s), "
-          f"{len(kmap.links)} links -> {args.out}")
+    health = map_health(kmap)
+    n_anchored = sum(1 for s in health.segments if s["anchored"])
+    print(f"{len(kmap)} keyframes from {n} frames ({share:.1f} %), {kmap.n_segments} segment(s) "
+          f"({n_anchored} in the map's frame), {len(kmap.used_links)} links used, "
+          f"{len(kmap.rejected_links)} rejected -> {args.out}")
+    for line in health.lines():
+        print(f"  {line}" if not line.startswith("WARNING") else line)
     return 0

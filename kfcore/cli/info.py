@@ -4,6 +4,8 @@ The summary comes from :func:`kfcore.io.read_store_info`, which runs the same
 full check as :func:`kfcore.io.load_map` (every file read, every chunk's
 checksum, shapes, records): a store that ``load_map`` refuses, ``kf info``
 refuses with the same one-line message naming the damaged file, and exit 2.
+It ends with the map's health (:func:`kfcore.mapping.map_health`): segments
+anchored or not, rejected links and closures, the largest uncertainty.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ from __future__ import annotations
 import json
 
 from kfcore.cli import UserError
-from kfcore.io import StoreError, read_store_info
+from kfcore.io import StoreError, load_map, read_store_info
+from kfcore.mapping import map_health
 
 __all__ = ["register", "format_info", "run"]
 
@@ -69,15 +72,22 @@ def format_info(info: dict) -> str:
     ]
     lines += [f"  {key:<17} {_fmt(value)}" for key, value in sorted(info["params"].items())]
     lines.append("provenance" + ("" if info["provenance"] else "     (none)"))
-    lines += [f"  {key:<17} {_fmt(value)}" for key, value in sorted(info["provenance"].items())]
+    lines += [f"  {key:<17} {_fmt(value)}" for key, value in sorted(info["provenance"].items())
+              if key != "health"]
+    if info.get("health_lines"):
+        lines.append("health")
+        lines += [f"  {line}" for line in info["health_lines"]]
     return "\n".join(lines)
 
 
 def run(args) -> int:
     try:
         info = read_store_info(args.map)
+        health = map_health(load_map(args.map))
     except StoreError as exc:
         raise UserError(str(exc)) from None
+    info["health"] = health.as_dict()
+    info["health_lines"] = health.lines()
     if args.json:
         print(json.dumps(info, indent=2, sort_keys=True))
     else:

@@ -7,6 +7,11 @@ frames go to the TUM file (``--emit-ambiguous`` adds the ambiguous frames' best
 guesses); the CSV lists every frame with its status and evidence. The frames must come from the map's camera:
 a ``--camera`` (or a ``camera.yaml`` or the simulator's ``scene.yaml`` beside
 the frames) that differs from the camera stored in the map is refused.
+
+``--track`` follows pose hypotheses over the sequence instead
+(:func:`kfcore.mapping.track_frames`): the path tells identical places apart,
+a kidnap restarts the global search, and the CSV gains the columns
+``hypotheses``, ``resolved_by_track`` and ``global_search``.
 """
 
 from __future__ import annotations
@@ -16,10 +21,13 @@ import argparse
 import os
 from pathlib import Path
 
+from kfcore import field_rule
 from kfcore.cli import UserError, arguments
 from kfcore.cli.build import add_camera_arguments, open_command_input
-from kfcore.io import frame_timestamps, load_map, read_frames_table
-from kfcore.mapping import DEFAULT_MIN_SIMILARITY, Localizer, LocalizerParams, localize_frames
+from kfcore.io import frame_timestamps, has_places, load_map, load_places, read_frames_table
+from kfcore.mapping import (DEFAULT_MIN_SIMILARITY, Localizer, LocalizerParams, PlaceGraph,
+                            TrackerParams, places_of_run,
+                            localize_frames, track_frames)
 
 __all__ = ["register", "run", "cameras_differ", "timestamps_for", "add_localizer_arguments",
            "localizer_settings"]
@@ -55,7 +63,7 @@ def timestamps_for(found, args):
 
 
 def add_localizer_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--shortlist`` and ``--max-searches`` (see :class:`kfcore.mapping.LocalizerParams`)."""
+    """``--shortlist``, ``--max-searches``, ``--retrieval`` (see ``LocalizerParams``)."""
     parser.add_argument("--shortlist", type=arguments.non_negative_int, default=8,
                         help="keyframes compared per frame, chosen by ORB descriptor votes "
                              "(default 8; 0 = compare every keyframe in full)")
@@ -64,6 +72,12 @@ def add_localizer_arguments(parser: argparse.ArgumentParser) -> None:
                         help="subblock searches per frame among the shortlist, in decreasing "
                              "number of ceiling points (default 3; 0 = no limit: the exact "
                              "best S of the shortlist)")
+    retrieval = field_rule(LocalizerParams.__dataclass_fields__["retrieval"])
+    parser.add_argument("--retrieval", choices=retrieval["choices"], default=None,
+                        help="how the shortlist votes find the nearest keyframe descriptors: "
+                             "flat = exhaustive (faiss), brute = exhaustive (OpenCV, the "
+                             "reference; same votes), ivf / hnsw = approximate, sub-linear in "
+                             f"the map (default {LocalizerParams().retrieval})")
 
 
 def localizer_settings(args) -> LocalizerParams:
@@ -73,9 +87,11 @@ def localizer_settings(args) -> LocalizerParams:
     command has it (default :data:`kfcore.mapping.DEFAULT_MIN_SIMILARITY`).
     """
     min_similarity = getattr(args, "min_similarity", None)
+    retrieval = getattr(args, "retrieval", None)
     return LocalizerParams(
         min_similarity=DEFAULT_MIN_SIMILARITY if min_similarity is None else min_similarity,
-        shortlist=args.shortlist or None, max_searches=args.max_searches or None)
+        shortlist=args.shortlist or None, max_searches=args.max_searches or None,
+        **({} if retrieval is None else {"retrieval": retrieval}))
 
 
 def register(subparsers) -> None:
@@ -98,6 +114,11 @@ def register(subparsers) -> None:
                         "kfcore.mapping.DEFAULT_MIN_SIMILARITY = 10)")
     add_localizer_arguments(p)
     p.add_argument("--workers", type=arguments.workers, default=1, help="processes")
+    p.add_argument("--track", action="store_true",
+                   help="follow pose hypotheses over the sequence (frames in order) instead of "
+                        "localizing each frame alone: the path tells identical places apart, a "
+                        "frame no hypothesis explains restarts the global search (one process; "
+                        "--workers is ignored)")
     p.add_argument("--frames", metavar="frames.csv", type=arguments.existing_file,
                    help="timestamps per frame index (default: a frames.csv beside the frames)")
     p.add_argument("--fps", type=arguments.positive_float, default=3.0,
@@ -121,6 +142,18 @@ def _write_csv(table, path) -> None:
             tmp.unlink()
 
 
+def _stored_places(map_path, kmap):
+    """The map's stored place graph (``kf places --write``), or None."""
+    if not has_places(map_path):
+        return None
+    try:
+        graph = PlaceGraph.from_record(load_places(map_path))
+        graph.check_map(kmap)
+    except ValueError:
+        return None          # kf info / kf places report a bad group; localization goes on
+    return graph
+
+
 def run(args) -> int:
     if args.csv is not None and Path(args.csv).resolve() == Path(args.out).resolve():
         raise UserError(f"--csv and --out name the same file ({args.out})")
@@ -137,15 +170,29 @@ def run(args) -> int:
     settings = localizer_settings(args)
     stamps, stamps_from = timestamps_for(found, args)
     loc = Localizer(kmap, settings=settings)
-    run_ = localize_frames(loc, source, timestamps=stamps, workers=args.workers,
-                           tqdm_bar=not args.no_progress)
+    if getattr(args, "track", False):
+        run_ = track_frames(loc, source, timestamps=stamps, settings=TrackerParams(),
+                            tqdm_bar=not args.no_progress)
+    else:
+        run_ = localize_frames(loc, source, timestamps=stamps, workers=args.workers,
+                               tqdm_bar=not args.no_progress)
     run_.write_tum(args.out, emit_ambiguous=args.emit_ambiguous)
     if args.csv:
-        _write_csv(run_.to_frame(emit_ambiguous=args.emit_ambiguous), args.csv)
+        table = run_.to_frame(emit_ambiguous=args.emit_ambiguous)
+        graph = _stored_places(args.map, kmap)
+        if graph is not None:
+            place, share = places_of_run(graph, run_.similarities, run_.keyframe, run_.status)
+            names = [p.name for p in graph.places]
+            table["place"] = [names[i] if i >= 0 else "" for i in place]
+            table["place_share"] = share
+        _write_csv(table, args.csv)
     n, m = len(run_), int(run_.localized.sum())
     n_amb = int(round(run_.share_ambiguous * n))
     print(f"{m} of {n} frames localized ({100.0 * m / n:.1f} %), {n_amb} ambiguous"
           + (" (best guesses written)" if args.emit_ambiguous and n_amb else "")
-          + f", {n - m - n_amb} not localized; timestamps from {stamps_from} -> {args.out}"
+          + f", {n - m - n_amb} not localized"
+          + (f" ({int(run_.resolved_by_track.sum())} decided by the path)"
+             if run_.resolved_by_track is not None else "")
+          + f"; timestamps from {stamps_from} -> {args.out}"
           + (f", {args.csv}" if args.csv else ""))
     return 0

@@ -11,7 +11,12 @@ from kfcore.evaluation.report import (  # noqa: F401
     error_colour_limit,
 )
 
+from kfcore.evaluation.places import (  # noqa: F401
+    RoomRecognition, keyframe_regions_from_frames, place_regions, room_recognition,
+)
+
 __all__ = [
+    "RoomRecognition", "keyframe_regions_from_frames", "place_regions", "room_recognition",
     "associate", "Evaluation", "RegionStats", "evaluate", "evaluate_files",
     "read_frames_csv", "region_lookup", "MethodResult", "write_report", "comparison_table",
     "comparison_text", "error_colour_limit",

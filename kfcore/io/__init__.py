@@ -12,6 +12,7 @@ from kfcore.io.annotations import (  # noqa: F401
 )
 from kfcore.io.atomic_swap import (  # noqa: F401
     replace_directory, find_leftovers, clean_leftovers, LEFTOVER_KINDS,
+    fsync_dir,
 )
 from kfcore.io.frame_source import (  # noqa: F401
     FrameSource, VideoFrames, FolderFrames, open_frames,
@@ -41,7 +42,14 @@ from kfcore.io.tum import (  # noqa: F401
     Trajectory, read_tum, write_tum, yaw_to_quaternion, quaternion_to_yaw,
 )
 
+from kfcore.io.places_store import (  # noqa: F401
+    PLACES_GROUP, PLACES_SCHEMA_VERSION, save_places, load_places, remove_places,
+    has_places, carry_places,
+)
+
 __all__ = [
+    "fsync_dir",
+    "PLACES_GROUP", "PLACES_SCHEMA_VERSION", "save_places", "load_places", "remove_places", "has_places", "carry_places",
     "Annotations", "ANNOTATION_KINDS", "CSV_COLUMNS", "create_annotations_group", "count_items",
     "copy_items", "merge_items", "replace_directory", "find_leftovers", "clean_leftovers",
     "LEFTOVER_KINDS", "FrameSource", "VideoFrames", "FolderFrames", "open_frames",

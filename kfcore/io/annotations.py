@@ -39,6 +39,7 @@ import shutil
 
 import numpy as np
 
+from kfcore.io.atomic_swap import fsync_dir
 from kfcore.io.store_format import StoreError, read_root_attributes, resolve_store
 
 __all__ = ["Annotations", "ANNOTATION_KINDS", "CSV_COLUMNS", "create_annotations_group",
@@ -57,19 +58,6 @@ def _group_doc(attributes: dict) -> bytes:
                       indent=2, allow_nan=False).encode("utf-8")
 
 
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(str(folder), os.O_RDONLY | os.O_DIRECTORY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def _write_file_atomic(target: Path, data: bytes) -> None:
     tmp = target.parent / f".{target.name}.{secrets.token_hex(6)}.tmp"
     try:
@@ -84,7 +72,7 @@ def _write_file_atomic(target: Path, data: bytes) -> None:
         except OSError:
             pass
         raise
-    _fsync_dir(target.parent)
+    fsync_dir(target.parent)
 
 
 def _write_item_dir(kind_dir: Path, key: str, data: bytes) -> None:
@@ -99,7 +87,7 @@ def _write_item_dir(kind_dir: Path, key: str, data: bytes) -> None:
                 fh.flush()
                 os.fsync(fh.fileno())
             os.rename(tmp, item)
-            _fsync_dir(kind_dir)
+            fsync_dir(kind_dir)
             return
         except OSError as exc:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -119,7 +107,7 @@ def _remove_item_dir(kind_dir: Path, key: str) -> bool:
     except FileNotFoundError:
         return False
     shutil.rmtree(trash, ignore_errors=True)
-    _fsync_dir(kind_dir)
+    fsync_dir(kind_dir)
     return True
 
 

@@ -32,7 +32,7 @@ import shutil
 import time
 from typing import Any, Callable
 
-__all__ = ["replace_directory", "find_leftovers", "clean_leftovers", "LEFTOVER_KINDS"]
+__all__ = ["replace_directory", "find_leftovers", "clean_leftovers", "LEFTOVER_KINDS", "fsync_dir"]
 
 #: The hidden siblings a replacement uses: the new tree being written, the old
 #: tree set aside (fallback only), a tree being deleted.
@@ -127,8 +127,14 @@ def _fsync_file(name: str) -> None:
         os.close(fd)
 
 
-def _fsync_dir(folder: Path) -> None:
-    fd = os.open(str(folder), os.O_RDONLY | os.O_DIRECTORY)
+def fsync_dir(folder) -> None:
+    """Flush a folder's entries to disk (a rename inside it survives a crash); the one copy
+    used by the store, the annotations and the place graph. A file system that cannot
+    open or fsync a folder is let be."""
+    try:
+        fd = os.open(str(folder), os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        return
     try:
         os.fsync(fd)
     except OSError:  # some file systems refuse fsync on directories
@@ -149,7 +155,7 @@ def _fsync_tree(folder: Path) -> None:
         dirs.append(Path(dirpath))
     with ThreadPoolExecutor(max_workers=8) as pool:
         list(pool.map(_fsync_file, files))
-        list(pool.map(_fsync_dir, dirs))
+        list(pool.map(fsync_dir, dirs))
 
 
 # ---------------------------------------------------------------------------
@@ -296,7 +302,7 @@ def replace_directory(path, write: Callable[[Path], None], *,
         if not old_exists:
             os.rename(tmp, path)
             swapped = True
-            _fsync_dir(path.parent)
+            fsync_dir(path.parent)
             return path
         if _exchange(tmp, path):
             swapped = True
@@ -304,7 +310,7 @@ def replace_directory(path, write: Callable[[Path], None], *,
         else:
             old = _swap_by_two_renames(path, tmp)
             swapped = True
-        _fsync_dir(path.parent)
+        fsync_dir(path.parent)
         if after_swap is not None:
             after_swap(old, path, state)
         _discard(old, path)

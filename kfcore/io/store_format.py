@@ -20,6 +20,13 @@ examples)::
       windows/offsets              (window_edge,) int64, W + 1 values
       windows/frame_index          (window_sample,) int64, all windows concatenated
       windows/similarity           (window_sample,) float64, all windows concatenated
+    schema version 2 adds (a version 1 store reads with their defaults):
+      keyframes/covariance         (keyframe, pose_component, pose_component_2) float64, NaN = unknown
+      links/kind_code              (link,) int32, attrs["categories"] = chain / closure / anchor
+      links/verified               (link,) bool: the link constrains the poses
+      links/note_code              (link,) int32, attrs["categories"] = the notes ("" = none)
+      windows/continuous           (window_sample,) bool: the fit continues the path (continuity check)
+      windows/check_code           (window,) int32, attrs["categories"] = the checks ("" = none)
       annotations/{labels,decisions,signs,notes}/<id>   one tiny group per item
 
 Every array carries a CRC-32C checksum codec, so a damaged chunk is an error
@@ -54,6 +61,8 @@ from kfcore.io.atomic_swap import find_leftovers
 __all__ = [
     "SCHEMA_NAME",
     "SCHEMA_VERSION",
+    "ARRAY_LAYOUT_V2",
+    "array_layout",
     "POSE_COMPONENTS",
     "POSE_UNITS",
     "ARRAY_LAYOUT",
@@ -66,7 +75,7 @@ __all__ = [
 
 #: The ``kfmap`` root attribute of a store: schema name and the newest version this software reads.
 SCHEMA_NAME = "kfmap.keyframe_map"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 #: The components of ``keyframes/pose`` and ``links/relative_pose``, and their units.
 POSE_COMPONENTS = ["x", "y", "heading"]
@@ -92,6 +101,21 @@ ARRAY_LAYOUT = {
     ("windows", "frame_index"): (("window_sample",), np.int64),
     ("windows", "similarity"): (("window_sample",), np.float64),
 }
+
+#: The arrays schema version 2 adds: (group, name) -> (dimension names, dtype).
+ARRAY_LAYOUT_V2 = {
+    ("keyframes", "covariance"): (("keyframe", "pose_component", "pose_component_2"), np.float64),
+    ("links", "kind_code"): (("link",), np.int32),
+    ("links", "verified"): (("link",), np.bool_),
+    ("links", "note_code"): (("link",), np.int32),
+    ("windows", "continuous"): (("window_sample",), np.bool_),
+    ("windows", "check_code"): (("window",), np.int32),
+}
+
+
+def array_layout(schema_version: int) -> dict:
+    """Every array a store of ``schema_version`` holds."""
+    return dict(ARRAY_LAYOUT) if schema_version < 2 else {**ARRAY_LAYOUT, **ARRAY_LAYOUT_V2}
 
 
 class StoreError(ValueError):

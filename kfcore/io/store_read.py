@@ -26,7 +26,7 @@ import zarr
 
 from kfcore.camera import Camera
 from kfcore.io.annotations import count_items
-from kfcore.io.store_format import (ARRAY_LAYOUT, StoreError, check_store_tree,
+from kfcore.io.store_format import (ARRAY_LAYOUT, StoreError, array_layout, check_store_tree,
                                     read_root_attributes)
 from kfcore.keyframe_map import KeyframeMap, MapLink, SimilarityWindow
 
@@ -54,13 +54,13 @@ def _open_group(folder: Path, given: Path):
                          f"({_reason(exc)})") from None
 
 
-def _check_nodes(nodes: dict, given: Path) -> None:
+def _check_nodes(nodes: dict, given: Path, layout: dict = ARRAY_LAYOUT) -> None:
     """The groups of the layout are groups, its arrays arrays (when they are there)."""
     for group in _GROUPS:
         if nodes.get(group, "group") != "group":
             raise StoreError(f"{given}: corrupt map store: {group}/zarr.json describes an array, "
                              "not the group it must be")
-    for group, name in ARRAY_LAYOUT:
+    for group, name in layout:
         key = f"{group}/{name}"
         if nodes.get(key, "array") != "array":
             raise StoreError(f"{given}: corrupt map store: {key}/zarr.json describes a group, "
@@ -71,9 +71,9 @@ def _check_nodes(nodes: dict, given: Path) -> None:
                              "annotations and their items are groups")
 
 
-def _get_arrays(root, given: Path) -> dict:
+def _get_arrays(root, given: Path, layout: dict = ARRAY_LAYOUT) -> dict:
     found, missing = {}, []
-    for (group, name), (dims, dtype) in ARRAY_LAYOUT.items():
+    for (group, name), (dims, dtype) in layout.items():
         key = f"{group}/{name}"
         try:
             with warnings.catch_warnings():
@@ -119,6 +119,12 @@ def _check_shapes(arrays: dict, camera: Camera, given: Path) -> None:
     expect["windows/offsets"] = (n_windows + 1,)
     n_samples = shape("windows/frame_index")[0]
     expect["windows/similarity"] = (n_samples,)
+    if "links/verified" in arrays:               # schema version 2
+        expect["keyframes/covariance"] = (k, 3, 3)
+        for name in ("kind_code", "verified", "note_code"):
+            expect[f"links/{name}"] = (n_links,)
+        expect["windows/continuous"] = (n_samples,)
+        expect["windows/check_code"] = (n_windows,)
     for key, want in expect.items():
         if shape(key) != want:
             raise StoreError(f"{given}: inconsistent map store: {key} has shape {shape(key)}, "
@@ -179,15 +185,27 @@ def _mapping_attribute(attrs: dict, name: str, given: Path) -> dict:
     return value
 
 
-def _categories(arr, given: Path) -> list[str]:
+def _categories(arr, given: Path, key: str = "windows/reason_code") -> list[str]:
     categories = arr.attrs.get("categories")
     if categories is None:
-        raise StoreError(f"{given}: corrupt map store: windows/reason_code has no 'categories' "
-                         "attribute (windows/reason_code/zarr.json)")
+        raise StoreError(f"{given}: corrupt map store: {key} has no 'categories' "
+                         f"attribute ({key}/zarr.json)")
     if not isinstance(categories, list) or not all(isinstance(c, str) for c in categories):
-        raise StoreError(f"{given}: corrupt map store: the 'categories' of windows/reason_code "
-                         "are not a list of reason strings (windows/reason_code/zarr.json)")
+        raise StoreError(f"{given}: corrupt map store: the 'categories' of {key} "
+                         f"are not a list of strings ({key}/zarr.json)")
     return categories
+
+
+def _decoded(data: dict, arrays: dict, key: str, given: Path) -> list[str]:
+    """The strings of a ``*_code`` array through its categories."""
+    categories = _categories(arrays[key], given, key)
+    codes = data[key]
+    bad = np.flatnonzero((codes < 0) | (codes >= len(categories)))
+    if bad.size:
+        j = int(bad[0])
+        raise StoreError(f"{given}: corrupt map store: {key}[{j}] = {int(codes[j])} is not one "
+                         f"of the {len(categories)} categories")
+    return [categories[int(c)] for c in codes]
 
 
 def _check_links(data: dict, k: int, given: Path) -> None:
@@ -200,7 +218,8 @@ def _check_links(data: dict, k: int, given: Path) -> None:
                              f"is not a keyframe (the map has {k}: 0..{k - 1})")
 
 
-def _windows(data: dict, categories: list[str], given: Path) -> list[SimilarityWindow]:
+def _windows(data: dict, categories: list[str], given: Path,
+             checks: list[str] | None = None) -> list[SimilarityWindow]:
     offsets = data["windows/offsets"]
     n_samples = data["windows/frame_index"].shape[0]
     if offsets[0] != 0 or offsets[-1] != n_samples or (np.diff(offsets) < 0).any():
@@ -215,10 +234,13 @@ def _windows(data: dict, categories: list[str], given: Path) -> list[SimilarityW
                              f"not one of the {len(categories)} categories")
         a, b = int(offsets[j]), int(offsets[j + 1])
         chosen = int(data["windows/chosen_frame"][j])
+        check = checks[j] if checks is not None else ""
         windows.append(SimilarityWindow(
             keyframe=int(data["windows/keyframe"][j]), frame_indices=data["windows/frame_index"][a:b],
             similarity=data["windows/similarity"][a:b], s_max=float(data["windows/s_max"][j]),
-            chosen_frame=None if chosen < 0 else chosen, reason=str(categories[code])))
+            chosen_frame=None if chosen < 0 else chosen, reason=str(categories[code]),
+            continuous=data["windows/continuous"][a:b] if check else None,
+            check=check or None))
     return windows
 
 
@@ -226,12 +248,13 @@ def _read_checked(path, *, progress: bool = False) -> tuple[Path, dict, Keyframe
     """The whole check of a store; ``(folder read, root attributes, the map)``."""
     given = Path(path)
     folder, attrs = read_root_attributes(given)
-    _check_nodes(check_store_tree(folder, given), given)
+    layout = array_layout(attrs["kfmap"]["schema_version"])
+    _check_nodes(check_store_tree(folder, given), given, layout)
     camera = _camera_from(attrs, given)
     params = _mapping_attribute(attrs, "params", given)
     provenance = _mapping_attribute(attrs, "provenance", given)
     root = _open_group(folder, given)
-    arrays = _get_arrays(root, given)
+    arrays = _get_arrays(root, given, layout)
     _check_shapes(arrays, camera, given)
     _check_chunks(arrays, folder, given)
     categories = _categories(arrays["windows/reason_code"], given)
@@ -239,18 +262,31 @@ def _read_checked(path, *, progress: bool = False) -> tuple[Path, dict, Keyframe
             for key, arr in arrays.items()}
     k = data["keyframes/image"].shape[0]
     _check_links(data, k, given)
-    links = [MapLink(src=int(s), dst=int(d), relative_pose=rp, n_points=int(n), residual_px=float(r),
-                     similarity=float(sim))
-             for s, d, rp, n, r, sim in zip(data["links/src"], data["links/dst"],
-                                            data["links/relative_pose"], data["links/n_points"],
-                                            data["links/residual_px"], data["links/similarity"])]
-    kmap = KeyframeMap(camera=camera, images=data["keyframes/image"],
-                       frame_indices=data["keyframes/frame_index"], poses=data["keyframes/pose"],
-                       segments=data["keyframes/segment"], links=links,
-                       windows=_windows(data, categories, given), params=params,
-                       provenance=provenance)
+    v2 = "links/verified" in data
+    n_links = len(data["links/src"])
+    kinds = _decoded(data, arrays, "links/kind_code", given) if v2 else [None] * n_links
+    notes = _decoded(data, arrays, "links/note_code", given) if v2 else [""] * n_links
+    verified = data["links/verified"] if v2 else np.ones(n_links, bool)
+    checks = _decoded(data, arrays, "windows/check_code", given) if v2 else None
+    covariances = data["keyframes/covariance"] if v2 else None
+    if covariances is not None and np.isnan(covariances).all():
+        covariances = None
     try:
+        links = [MapLink(src=int(s), dst=int(d), relative_pose=rp, n_points=int(n),
+                         residual_px=float(r), similarity=float(sim), kind=kind or None,
+                         verified=bool(ok), note=note or None)
+                 for s, d, rp, n, r, sim, kind, ok, note in zip(
+                     data["links/src"], data["links/dst"], data["links/relative_pose"],
+                     data["links/n_points"], data["links/residual_px"], data["links/similarity"],
+                     kinds, verified, notes)]
+        kmap = KeyframeMap(camera=camera, images=data["keyframes/image"],
+                           frame_indices=data["keyframes/frame_index"],
+                           poses=data["keyframes/pose"], segments=data["keyframes/segment"],
+                           links=links, windows=_windows(data, categories, given, checks),
+                           params=params, provenance=provenance, covariances=covariances)
         kmap.validate()
+    except StoreError:
+        raise
     except ValueError as exc:
         raise StoreError(f"{given}: inconsistent map store: {exc}") from None
     return folder, attrs, kmap

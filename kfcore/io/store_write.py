@@ -29,6 +29,7 @@ from zarr.codecs import Crc32cCodec, ZstdCodec
 
 from kfcore.io.annotations import copy_items, create_annotations_group, merge_items
 from kfcore.io.atomic_swap import clean_leftovers, replace_directory
+from kfcore.io.places_store import carry_places
 from kfcore.io.store_format import (POSE_COMPONENTS, POSE_UNITS, SCHEMA_NAME, SCHEMA_VERSION,
                                     StoreError, holds_zarr_group, read_root_attributes)
 from kfcore.keyframe_map import KeyframeMap
@@ -57,6 +58,14 @@ def _write_array(group, name: str, data: np.ndarray, dims, *, chunks=None, attri
     return arr
 
 
+def _write_codes(group, name: str, values: list[str], dims) -> None:
+    """Strings as int32 codes into ``attrs["categories"]`` ("" = none)."""
+    categories = sorted(set(values) | {""})
+    _write_array(group, name, np.array([categories.index(v) for v in values], np.int32), dims,
+                 attributes={"categories": categories,
+                             "description": "index into attrs['categories']; '' = none"})
+
+
 def _write_store(kmap: KeyframeMap, folder: Path, *, progress: bool) -> None:
     k, h, w = kmap.images.shape
     root = zarr.open_group(str(folder), mode="w-", zarr_format=3, attributes={
@@ -81,6 +90,11 @@ def _write_store(kmap: KeyframeMap, folder: Path, *, progress: bool) -> None:
                  attributes={"description": "global pose", **pose_attrs})
     _write_array(kf, "segment", kmap.segments.astype(np.int32), ("keyframe",),
                  attributes={"description": "map segment (a break starts a new one)"})
+    cov = (np.full((k, 3, 3), np.nan) if kmap.covariances is None
+           else kmap.covariances.astype(np.float64))
+    _write_array(kf, "covariance", cov, ("keyframe", "pose_component", "pose_component_2"),
+                 attributes={"description": "covariance of each pose from the pose graph, "
+                                            "NaN = unknown", **pose_attrs})
 
     lk = root.create_group("links", attributes={
         "description": "relative pose of keyframe dst in keyframe src's body frame"})
@@ -95,6 +109,11 @@ def _write_store(kmap: KeyframeMap, folder: Path, *, progress: bool) -> None:
     _write_array(lk, "residual_px", np.array([x.residual_px for x in L], np.float64), ("link",),
                  attributes={"units": "px"})
     _write_array(lk, "similarity", np.array([x.similarity for x in L], np.float64), ("link",))
+    _write_codes(lk, "kind_code", [x.kind for x in L], ("link",))
+    _write_array(lk, "verified", np.array([x.verified for x in L], np.bool_), ("link",),
+                 attributes={"description": "the link constrains the poses (False: rejected, "
+                                            "kept for the record)"})
+    _write_codes(lk, "note_code", [x.note or "" for x in L], ("link",))
 
     wg = root.create_group("windows", attributes={
         "description": "keyframe extraction windows; window j compared "
@@ -115,21 +134,31 @@ def _write_store(kmap: KeyframeMap, folder: Path, *, progress: bool) -> None:
     cat = (lambda parts, dt: np.concatenate(parts).astype(dt) if parts else np.zeros(0, dt))
     _write_array(wg, "frame_index", cat([x.frame_indices for x in W], np.int64), ("window_sample",))
     _write_array(wg, "similarity", cat([x.similarity for x in W], np.float64), ("window_sample",))
+    _write_array(wg, "continuous",
+                 cat([np.ones(x.similarity.size, bool) if x.continuous is None else x.continuous
+                      for x in W], np.bool_), ("window_sample",),
+                 attributes={"description": "the frame's fit continues the path from the "
+                                            "keyframe (the continuity check)"})
+    _write_codes(wg, "check_code", [x.check or "" for x in W], ("window",))
     create_annotations_group(folder)
 
 
 # ---------------------------------------------------------------------------
 # annotation carry-over
 # ---------------------------------------------------------------------------
-def _copy_annotations(old: Path, new: Path) -> dict:
-    """Before the swap: the old map's annotation items into the new store (their snapshot)."""
-    return copy_items(old, new)
+def _copy_annotations(old: Path, new: Path) -> tuple:
+    """Before the swap: the old map's annotation items and its place graph (when it still
+    fits the new keyframes) into the new store; their snapshots."""
+    return copy_items(old, new), carry_places(old, new)
 
 
-def _merge_late_annotations(old: Path, new: Path, snapshot: dict) -> None:
-    """After the swap: items that reached the old store while the save ran."""
+def _merge_late_annotations(old: Path, new: Path, snapshot: tuple) -> None:
+    """After the swap: items (and a place graph) that reached the old store while the save ran."""
+    items, places = snapshot
     with contextlib.suppress(OSError):
-        merge_items(old, new, snapshot)
+        merge_items(old, new, items)
+    with contextlib.suppress(OSError):
+        carry_places(old, new, unless_same_as=places)
 
 
 # ---------------------------------------------------------------------------
@@ -151,7 +180,9 @@ def save_map(kmap: KeyframeMap, path, *, overwrite: bool = False, progress: bool
     progress : bool, optional
         Show a tqdm bar while writing the keyframe images.
     keep_annotations : bool, optional
-        When replacing a map, carry its ``annotations`` group over (default).
+        When replacing a map, carry its ``annotations`` group over (default),
+        and its ``places`` group when the keyframes are the same
+        (:func:`kfcore.io.places_store.carry_places`).
 
     Returns
     -------

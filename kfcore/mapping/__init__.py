@@ -12,8 +12,22 @@ from kfcore.mapping.build import (  # noqa: F401
 from kfcore.mapping.chain import (  # noqa: F401
     check_pose, links_from_extraction, chain_poses, segment_anchors,
 )
+from kfcore.mapping.continuity import (  # noqa: F401
+    ContinuityCheck, check_continuity, CHECK_VERIFIED,
+)
 from kfcore.mapping.frames import (  # noqa: F401
     as_gray_uint8, iter_indexed_frames, single_threaded_opencv,
+)
+from kfcore.mapping.graph_solver import (  # noqa: F401
+    GraphSolution, solve_pose_graph, link_residuals, link_jacobian, marginal_covariances,
+    PRIOR_SIGMA,
+)
+from kfcore.mapping.wheel_odometry import (  # noqa: F401
+    OdometryParams, OdometryPoses, read_odometry, LinkOdometryCheck, check_link_with_odometry,
+    link_scale_ratios, scaled, link_scale, verify_chain_with_odometry, place_scales,
+)
+from kfcore.mapping.health import (  # noqa: F401
+    MapHealth, map_health, position_sigma,
 )
 from kfcore.mapping.keyframe_selection import (  # noqa: F401
     KeyframeSelection, select_next_keyframe,
@@ -27,10 +41,10 @@ from kfcore.mapping.localization_evidence import (  # noqa: F401
     MIN_POINT_SIGMA_PX, different_place, relative_pose_covariance, global_covariance,
 )
 from kfcore.mapping.localize import (  # noqa: F401
-    FrameLocalization, Localizer, params_of_map,
+    FrameLocalization, Localizer, params_of_map, keyframe_scale_of_map,
 )
 from kfcore.mapping.localize_run import (  # noqa: F401
-    LocalizationRun, localize_frames, ShortlistRecall, shortlist_recall,
+    LocalizationRun, localize_frames, run_from_localizations, ShortlistRecall, shortlist_recall,
 )
 from kfcore.mapping.mosaic import (  # noqa: F401
     Mosaic, make_mosaic, keyframe_footprints, frame_coverage,
@@ -40,13 +54,33 @@ from kfcore.mapping.pair_score import (  # noqa: F401
     PairScore, score_pair,
 )
 from kfcore.mapping.params import (  # noqa: F401
-    PoseGraphParams, LocalizerParams, DEFAULT_MIN_SIMILARITY,
+    LinkCheckParams, PoseGraphParams, LocalizerParams, DEFAULT_MIN_SIMILARITY, TrackerParams,
 )
 from kfcore.mapping.pose_graph import (  # noqa: F401
-    PoseGraphResult, refine_poses,
+    PoseGraphResult, refine_poses, loop_closure_errors,
+)
+from kfcore.mapping.tracking import (  # noqa: F401
+    Hypothesis, track_frames,
+)
+
+from kfcore.mapping.places import (  # noqa: F401
+    PlaceParams, Place, PlaceEdge, PlaceGraph, PLACE_KINDS, UNKNOWN_PLACE,
+    places_from_labels, places_from_structure, link_weights,
+)
+from kfcore.mapping.place_votes import (  # noqa: F401
+    place_of_localization, places_of_run, place_shares,
 )
 
 __all__ = [
+    "loop_closure_errors",
+    "keyframe_scale_of_map",
+    "OdometryParams", "OdometryPoses", "read_odometry", "LinkOdometryCheck",
+    "check_link_with_odometry", "link_scale_ratios", "scaled", "link_scale",
+    "verify_chain_with_odometry", "place_scales",
+    "PlaceParams", "Place", "PlaceEdge", "PlaceGraph", "PLACE_KINDS", "UNKNOWN_PLACE", "places_from_labels", "places_from_structure", "link_weights", "place_of_localization", "places_of_run", "place_shares",
+    "ContinuityCheck", "check_continuity", "CHECK_VERIFIED", "GraphSolution", "solve_pose_graph",
+    "link_residuals", "link_jacobian", "marginal_covariances", "PRIOR_SIGMA", "MapHealth",
+    "map_health", "position_sigma", "LinkCheckParams",
     "every_k_indices", "every_k_map", "FeatureOnlyLocalizer", "DEFAULT_MIN_INLIERS", "map_params",
     "map_from_extraction", "build_map", "check_pose", "links_from_extraction", "chain_poses",
     "segment_anchors", "as_gray_uint8", "iter_indexed_frames", "single_threaded_opencv", "KeyframeSelection",
@@ -57,4 +91,5 @@ __all__ = [
     "shortlist_recall", "Mosaic", "make_mosaic", "keyframe_footprints", "frame_coverage",
     "MOSAIC_MEMORY_BUDGET", "MOSAIC_BYTES_PER_PIXEL", "PairScore", "score_pair", "PoseGraphParams",
     "LocalizerParams", "DEFAULT_MIN_SIMILARITY", "PoseGraphResult", "refine_poses",
+    "run_from_localizations", "TrackerParams", "Hypothesis", "track_frames",
 ]

@@ -9,11 +9,11 @@ reproduces simulated ground truth). Every link keeps its quality: ceiling
 points used, fit residual (pixels) and similarity ``S``.
 
 The map's first keyframe sits at ``origin``. A break starts a new segment;
-:func:`segment_anchors` anchors its first keyframe, when possible, by matching
-it with every earlier keyframe (the best ``S > 0`` gives its pose, like a
-relocalization); when nothing matches it is placed at the pose of the
-previous keyframe and the record says so: poses of such a segment are then in
-a frame of their own.
+:func:`segment_anchors` anchors its first keyframe only by a verified link
+(above the localization threshold, unambiguous, confirmed by a second
+keyframe pair, like a relocalization that must be sure); otherwise it is
+placed at the pose of the previous keyframe and the record says so: poses of
+such a segment are then in a frame of their own.
 """
 
 from __future__ import annotations
@@ -22,9 +22,11 @@ import math
 
 import numpy as np
 
-from kfcore.camera import compose
+from kfcore.camera import compose, wrap_angle
 from kfcore.keyframe_map import MapLink
 from kfcore.mapping.keyframes import KeyframeExtraction
+from kfcore.mapping.localization_evidence import different_place
+from kfcore.mapping.params import DEFAULT_MIN_SIMILARITY
 from kfcore.matching.features import compute_features
 from kfcore.matching.match import match
 
@@ -42,6 +44,7 @@ def check_pose(pose, what: str) -> np.ndarray:
 def links_from_extraction(extraction: KeyframeExtraction) -> list[MapLink]:
     """One :class:`MapLink` per pair of consecutive keyframes of the same segment."""
     links = []
+    checks = {w.keyframe: w.check for w in extraction.windows}
     for n, score in enumerate(extraction.links):
         if score is None:
             continue
@@ -51,7 +54,8 @@ def links_from_extraction(extraction: KeyframeExtraction) -> list[MapLink]:
                              n_points=score.n_points,
                              residual_px=score.residual_px if math.isfinite(score.residual_px)
                              else 0.0,
-                             similarity=score.similarity))
+                             similarity=score.similarity, kind="chain", verified=True,
+                             note=checks.get(n)))
     return links
 
 
@@ -77,7 +81,7 @@ def chain_poses(n_keyframes: int, links: list[MapLink], segments, *, origin=(0.0
     numpy.ndarray, (K, 3)
     """
     segments = np.asarray(segments)
-    by_dst = {l.dst: l for l in links if l.dst == l.src + 1}
+    by_dst = {l.dst: l for l in links if l.dst == l.src + 1 and l.verified}
     poses = np.zeros((n_keyframes, 3))
     if n_keyframes == 0:
         return poses
@@ -93,35 +97,47 @@ def chain_poses(n_keyframes: int, links: list[MapLink], segments, *, origin=(0.0
     return poses
 
 
-def segment_anchors(extraction: KeyframeExtraction, camera, params, links,
-                    origin) -> tuple[dict[int, np.ndarray], list[dict]]:
-    """Anchor each later segment on the earlier keyframe it matches best.
+def segment_anchors(extraction: KeyframeExtraction, camera, params, links, origin, *,
+                    min_similarity: float = DEFAULT_MIN_SIMILARITY,
+                    ambiguity_ratio: float = 0.7, confirm_m: float = 0.15,
+                    confirm_deg: float = 3.0, separation_m: float = 0.5,
+                    separation_deg: float = 30.0
+                    ) -> tuple[dict[int, np.ndarray], list[dict], list[MapLink]]:
+    """Anchor each later segment on an earlier keyframe, only when the anchor is verified.
 
-    Parameters
-    ----------
-    extraction : KeyframeExtraction
-    camera : Camera
-    params : kfcore.MatchParams
-    links : list of MapLink
-        The consecutive links (:func:`links_from_extraction`).
-    origin : (3,)
-        Pose of keyframe 0.
+    The first keyframe ``n`` of a later segment is matched with every earlier
+    keyframe. The best match anchors the segment only when
+
+    1. its ``S`` reaches ``min_similarity`` (the localizer's threshold: an
+       anchor is a relocalization and must be as sure as one);
+    2. no earlier keyframe that places ``n`` at a different place (farther
+       than ``separation_m`` or turned by more than ``separation_deg``)
+       reaches ``ambiguity_ratio`` of that ``S`` (identical rooms, a corridor
+       that looks the same turned around);
+    3. the segment's second keyframe, matched with the earlier keyframes the
+       same way, lands within ``confirm_m`` / ``confirm_deg`` of where the
+       anchor and the segment's own chain link put it (a second, independent
+       pair agrees).
+
+    Otherwise the segment stays unanchored: its poses are in a frame of their
+    own (placed at the previous keyframe's pose), and the record says why.
 
     Returns
     -------
     anchors : dict
-        Keyframe index -> global pose of the first keyframe of each anchored
-        segment (for :func:`chain_poses`).
+        Keyframe index -> global pose of the first keyframe of each anchored segment.
     records : list of dict
-        One per later segment: ``segment``, ``keyframe``, ``anchored_to``
-        (None when nothing matched, with a ``note``) and ``similarity`` (the
-        map's ``provenance["segment_anchors"]``).
+        One per later segment: ``segment``, ``keyframe``, ``anchored_to`` (None
+        when not anchored), ``similarity``, ``anchored`` and ``note``.
+    anchor_links : list of MapLink
+        The verified anchors (``kind="anchor"``), and the best candidate of
+        every segment left unanchored (``verified=False``).
     """
     seg = extraction.segments
     starts = [n for n in range(1, len(seg)) if seg[n] != seg[n - 1]]
-    anchors, records = {}, []
+    anchors, records, anchor_links = {}, [], []
     if not starts:
-        return anchors, records
+        return anchors, records, anchor_links
     feats = {}
 
     def f(n):
@@ -129,22 +145,81 @@ def segment_anchors(extraction: KeyframeExtraction, camera, params, links,
             feats[n] = compute_features(extraction.images[n], params)
         return feats[n]
 
+    by_dst = {l.dst: l for l in links if l.dst == l.src + 1 and l.verified}
+    sep = dict(separation_m=separation_m, separation_deg=separation_deg)
+    main_frame = {0}                      # segments whose poses are in keyframe 0's frame
     for n in starts:
         poses = chain_poses(n, links, seg[:n], origin=origin, anchors=anchors)
-        best, best_s, best_rel = None, 0.0, None
+        placed = []            # (S, earlier keyframe, global pose of n, relative pose, match)
         for m in range(n):
+            if int(seg[m]) not in main_frame:
+                continue                  # an unanchored segment's poses are in another frame
             res = match(extraction.images[m], extraction.images[n], camera, params,
                         features_a=f(m), features_b=f(n))
-            if res.relative_pose is not None and res.similarity > best_s:
-                best, best_s, best_rel = m, float(res.similarity), np.asarray(res.relative_pose)
-        if best is not None:
-            anchors[n] = compose(poses[best], best_rel)
-            records.append({"segment": int(seg[n]), "keyframe": int(n), "anchored_to": int(best),
-                            "similarity": best_s})
+            if res.relative_pose is not None and res.similarity > 0:
+                rel = np.asarray(res.relative_pose, np.float64)
+                placed.append((float(res.similarity), m, compose(poses[m], rel), rel, res))
+        record = {"segment": int(seg[n]), "keyframe": int(n), "anchored_to": None,
+                  "similarity": 0.0, "anchored": False}
+        if not placed:
+            record["note"] = ("no earlier keyframe matches: placed at the previous keyframe's "
+                              "pose, this segment's poses are in a frame of their own")
+            records.append(record)
+            continue
+        placed.sort(key=lambda item: -item[0])
+        best_s, best_m, best_pose, best_rel, best_res = placed[0]
+        record.update(anchored_to=int(best_m), similarity=best_s)
+        other = next((p for p in placed[1:] if different_place(p[2], best_pose, **sep)), None)
+        why = None
+        if best_s < min_similarity:
+            why = (f"best match S = {best_s:.1f} (keyframe {best_m}) is below the localization "
+                   f"threshold {min_similarity:g}")
+        elif other is not None and other[0] >= ambiguity_ratio * best_s:
+            why = (f"ambiguous: keyframe {other[1]} places it elsewhere with S = {other[0]:.1f}, "
+                   f"{other[0] / best_s:.2f} of the best")
         else:
-            records.append({"segment": int(seg[n]), "keyframe": int(n), "anchored_to": None,
-                            "similarity": 0.0,
-                            "note": "no earlier keyframe matches: placed at the previous "
-                                    "keyframe's pose, this segment's poses are in a frame "
-                                    "of their own"})
-    return anchors, records
+            why = _confirm_anchor(extraction, camera, params, f, n, best_pose, by_dst, poses,
+                                  seg, main_frame, confirm_m, confirm_deg)
+        fit = best_res.fit
+        link = MapLink(src=int(best_m), dst=int(n), relative_pose=best_rel,
+                       n_points=int(fit.n_points) if fit is not None else 0,
+                       residual_px=float(fit.residual_px) if fit is not None
+                       and math.isfinite(fit.residual_px) else 0.0,
+                       similarity=best_s, kind="anchor", verified=why is None,
+                       note=why or "anchor verified: above the threshold, unambiguous, "
+                                   "confirmed by the segment's second keyframe")
+        anchor_links.append(link)
+        if why is None:
+            anchors[n] = best_pose
+            main_frame.add(int(seg[n]))
+            record.update(anchored=True, note=link.note)
+        else:
+            record["note"] = (f"not anchored ({why}): placed at the previous keyframe's pose, "
+                              "this segment's poses are in a frame of their own")
+        records.append(record)
+    return anchors, records, anchor_links
+
+
+def _confirm_anchor(extraction, camera, params, f, n, anchor_pose, by_dst, poses, seg,
+                    main_frame, confirm_m, confirm_deg) -> str | None:
+    """None when the segment's second keyframe confirms the anchor, else why not."""
+    if n + 1 >= len(seg) or seg[n + 1] != seg[n] or (n + 1) not in by_dst:
+        return "cannot be confirmed: the segment has a single keyframe"
+    expected = compose(anchor_pose, by_dst[n + 1].relative_pose)
+    best = None
+    for m in range(n):
+        if int(seg[m]) not in main_frame:
+            continue
+        res = match(extraction.images[m], extraction.images[n + 1], camera, params,
+                    features_a=f(m), features_b=f(n + 1))
+        if res.relative_pose is not None and res.similarity > 0 and (
+                best is None or res.similarity > best[0]):
+            best = (float(res.similarity), m, compose(poses[m], np.asarray(res.relative_pose)))
+    if best is None:
+        return "not confirmed: the segment's second keyframe matches no earlier keyframe"
+    d = math.hypot(*(best[2][:2] - expected[:2]))
+    a = abs(math.degrees(float(wrap_angle(best[2][2] - expected[2]))))
+    if d > confirm_m or a > confirm_deg:
+        return (f"not confirmed: the segment's second keyframe lands {d:.2f} m / {a:.1f} deg "
+                "from where the anchor puts it")
+    return None

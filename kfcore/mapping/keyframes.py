@@ -41,9 +41,11 @@ from tqdm import tqdm
 
 from kfcore.camera import Camera
 from kfcore.keyframe_map import SimilarityWindow
+from kfcore.mapping.continuity import CHECK_VERIFIED, ContinuityCheck, check_continuity
 from kfcore.mapping.frames import as_gray_uint8, iter_indexed_frames, single_threaded_opencv
 from kfcore.mapping.keyframe_selection import KeyframeSelection, select_next_keyframe
 from kfcore.mapping.pair_score import PairScore
+from kfcore.mapping.params import LinkCheckParams
 from kfcore.mapping.window_scorers import _PoolScorer, _SerialScorer
 from kfcore.matching.params import MatchParams
 
@@ -116,7 +118,8 @@ def _check_window_args(window, ratio, workers):
 
 
 def iter_windows(source, camera: Camera, params=None, *, window: int = 50, ratio: float = 0.5,
-                 workers: int = 1, min_keypoints: int | None = None) -> Iterator[WindowStep]:
+                 workers: int = 1, min_keypoints: int | None = None,
+                 link_check: LinkCheckParams = LinkCheckParams()) -> Iterator[WindowStep]:
     """Stream keyframe extraction, one :class:`WindowStep` per keyframe.
 
     Parameters
@@ -139,6 +142,10 @@ def iter_windows(source, camera: Camera, params=None, *, window: int = 50, ratio
         After a break, frames with fewer keypoints than this (flat or covered
         frames that can match nothing) are skipped before the next segment
         starts. Defaults to ``params.min_matches``.
+    link_check : LinkCheckParams
+        The continuity check (:mod:`kfcore.mapping.continuity`): the next
+        keyframe is chosen only among the frames whose fit continues the path
+        from the keyframe, so every link is verified by the frames it spans.
 
     Yields
     ------
@@ -212,12 +219,18 @@ def iter_windows(source, camera: Camera, params=None, *, window: int = 50, ratio
             indices = [j for j, _ in buffer]
             scores = scorer.score(indices) if indices else []
             curve = np.array([s.similarity for s in scores], dtype=np.float64)
-            sel = select_next_keyframe(curve, ratio=ratio,
+            continuity = check_continuity([s.relative_pose for s in scores], curve,
+                                          params=link_check)
+            sel = select_next_keyframe(np.where(continuity.continuous, curve, 0.0), ratio=ratio,
                                        window=window if exhausted else None)
             chosen = None if sel.offset is None else indices[sel.offset]
             win = SimilarityWindow(keyframe=k, frame_indices=np.array(indices, dtype=np.int64),
                                    similarity=curve, s_max=sel.s_max, chosen_frame=chosen,
-                                   reason=sel.reason)
+                                   reason=sel.reason,
+                                   continuous=continuity.continuous if link_check.enabled
+                                   else None,
+                                   check=_window_check(continuity, sel)
+                                   if link_check.enabled else None)
             yield WindowStep(keyframe=k, frame_index=kf_idx, image=kf_img, segment=segment,
                              window=win, selection=sel, scores=scores, frames_read=read)
             if sel.offset is not None:
@@ -245,6 +258,22 @@ def iter_windows(source, camera: Camera, params=None, *, window: int = 50, ratio
     finally:
         scorer.close()
         threads.__exit__(None, None, None)
+
+
+def _window_check(continuity: ContinuityCheck, sel) -> str | None:
+    """The verification decision of a window, in words (stored with the map)."""
+    left_out = continuity.n_discontinuous
+    if sel.offset is not None:
+        if not left_out:
+            return CHECK_VERIFIED
+        return (f"{CHECK_VERIFIED}; {left_out} discontinuous fit(s) left out, the first "
+                f"{continuity.why_not(continuity.first_break)}")
+    if left_out:
+        return (f"not verified: no fit continues the path; the first of {left_out} "
+                f"discontinuous fit(s) has a {continuity.why_not(continuity.first_break)}")
+    if sel.is_break:
+        return "not verified: no frame of the window matches the keyframe"
+    return None
 
 
 # ----------------------------------------------------------------------------- whole run
@@ -283,6 +312,8 @@ class KeyframeExtraction:
         keyframes found until then).
     window, ratio : int, float
         The rule's parameters.
+    link_check : LinkCheckParams
+        The continuity check the windows were verified with.
     """
 
     frame_indices: np.ndarray
@@ -295,6 +326,7 @@ class KeyframeExtraction:
     cancelled: bool
     window: int
     ratio: float
+    link_check: LinkCheckParams = LinkCheckParams()
 
     def __len__(self) -> int:
         return int(self.frame_indices.size)
@@ -309,12 +341,13 @@ def extract_keyframes(source, camera: Camera, params=None, *, window: int = 50,
                       ratio: float = 0.5, workers: int = 1,
                       progress: Callable[[int, int | None], None] | None = None,
                       cancel=None, tqdm_bar: bool = False,
-                      min_keypoints: int | None = None) -> KeyframeExtraction:
+                      min_keypoints: int | None = None,
+                      link_check: LinkCheckParams = LinkCheckParams()) -> KeyframeExtraction:
     """Run keyframe extraction over a whole frame source.
 
     Parameters
     ----------
-    source, camera, params, window, ratio, workers, min_keypoints
+    source, camera, params, window, ratio, workers, min_keypoints, link_check
         As in :func:`iter_windows`.
     progress : callable, optional
         ``progress(done, total)`` after every window: frames read so far and
@@ -338,7 +371,7 @@ def extract_keyframes(source, camera: Camera, params=None, *, window: int = 50,
     read = 0
     pending_link = None      # the chosen score of the previous window: the next link
     gen = iter_windows(source, camera, params, window=window, ratio=ratio, workers=workers,
-                       min_keypoints=min_keypoints)
+                       min_keypoints=min_keypoints, link_check=link_check)
     try:
         for step in gen:
             if frame_indices:
@@ -367,4 +400,4 @@ def extract_keyframes(source, camera: Camera, params=None, *, window: int = 50,
         images=np.stack(images) if images else np.zeros((0, camera.height, camera.width), np.uint8),
         segments=np.array(segments, dtype=np.int32), windows=windows, scores=scores,
         links=links, frames_read=read, cancelled=cancelled, window=int(window),
-        ratio=float(ratio))
+        ratio=float(ratio), link_check=link_check)

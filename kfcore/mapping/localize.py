@@ -19,8 +19,9 @@ Shortlist
 from the frame's ORB descriptors: each of the frame's (``vote_features``
 strongest) descriptors votes once for every keyframe among its
 ``vote_neighbours`` nearest keyframe descriptors within ``vote_max_distance``
-bits (one brute-force Hamming search against the stacked descriptors of the
-keyframes, their ``vote_features`` strongest each). When the best ``S`` of the
+bits (one Hamming nearest-neighbour search against the stacked descriptors of
+the keyframes, their ``vote_features`` strongest each, in the ``retrieval``
+index of :mod:`kfcore.mapping.retrieval`: exhaustive by default). When the best ``S`` of the
 shortlist is below ``min_similarity`` the remaining keyframes are compared
 too, so the shortlist never turns a localizable frame into "not localized".
 :func:`shortlist_recall` measures whether the shortlist ever drops the
@@ -62,7 +63,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-import cv2
 import numpy as np
 
 from kfcore.camera import Camera, compose
@@ -72,14 +72,27 @@ from kfcore.mapping.localization_evidence import (AMBIGUOUS, LOCALIZED, NOT_LOCA
                                                   STATUSES, different_place, global_covariance,
                                                   relative_pose_covariance)
 from kfcore.mapping.params import LocalizerParams
+from kfcore.mapping.retrieval import VoteIndex
 from kfcore.matching.features import compute_features
 from kfcore.matching.match import align_match, complete_match, match, prepare_overlap
 from kfcore.matching.params import MatchParams
 
-__all__ = ["FrameLocalization", "Localizer", "params_of_map"]
+__all__ = ["FrameLocalization", "Localizer", "params_of_map", "keyframe_scale_of_map"]
 
 #: The fields of LocalizerParams, also accepted as keywords by Localizer.
 _SETTING_NAMES = tuple(f.name for f in fields(LocalizerParams))
+
+
+def keyframe_scale_of_map(kmap: KeyframeMap) -> np.ndarray | None:
+    """The metric scale of every keyframe of a map built with wheel odometry (None otherwise)."""
+    scale = ((kmap.provenance or {}).get("odometry") or {}).get("keyframe_scale")
+    if scale is None:
+        return None
+    scale = np.asarray(scale, np.float64)
+    if scale.shape != (len(kmap),) or not np.isfinite(scale).all() or (scale <= 0).any():
+        raise ValueError(f"the map's provenance odometry keyframe_scale must be {len(kmap)} "
+                         "positive numbers, one per keyframe")
+    return scale
 
 
 def params_of_map(kmap: KeyframeMap):
@@ -202,7 +215,7 @@ class Localizer:
     **overrides
         Fields of :class:`LocalizerParams` (``min_similarity``, ``shortlist``,
         ``vote_features``, ``vote_neighbours``, ``vote_max_distance``,
-        ``skip_by_bound``, ``max_searches``) given as keywords replace those of
+        ``retrieval``, ``skip_by_bound``, ``max_searches``) given as keywords replace those of
         ``settings``: ``Localizer(kmap, shortlist=None)`` is
         ``Localizer(kmap, settings=LocalizerParams(shortlist=None))``.
 
@@ -230,6 +243,7 @@ class Localizer:
         kmap.validate()
         self.settings = settings.replace(**overrides) if overrides else settings
         self.kmap = kmap
+        self.keyframe_scale = keyframe_scale_of_map(kmap)
         self.camera: Camera = kmap.camera
         self.params = params_of_map(kmap) if params is None else params
         with single_threaded_opencv():
@@ -238,6 +252,7 @@ class Localizer:
         shortlist = self.settings.shortlist
         self.shortlist = None if shortlist is None or shortlist >= k else shortlist
         self._index_desc = None
+        self._vote_index = None
         if self.shortlist is not None:
             if self.params.feature_type != "orb":
                 raise ValueError("the descriptor-vote shortlist needs ORB features "
@@ -251,7 +266,8 @@ class Localizer:
             if descs:
                 self._index_desc = np.ascontiguousarray(np.vstack(descs))
                 self._index_owner = np.concatenate(owners)
-                self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+                self._vote_index = VoteIndex(self._index_desc, self._index_owner, k,
+                                             method=self.settings.retrieval)
 
     # the settings, read where the localization uses them
     @property
@@ -281,6 +297,16 @@ class Localizer:
     def __len__(self):
         return len(self.kmap)
 
+    def place_of(self, keyframe: int, relative_pose) -> np.ndarray:
+        """Where keyframe ``keyframe``'s match puts the frame: its pose composed with the
+        relative pose, whose translation is scaled by the keyframe's metric scale (a map
+        built with wheel odometry measures one per place; 1 otherwise)."""
+        rel = np.asarray(relative_pose, np.float64)
+        if self.keyframe_scale is not None:
+            rel = rel.copy()
+            rel[:2] *= self.keyframe_scale[int(keyframe)]
+        return compose(self.kmap.poses[int(keyframe)], rel)
+
     def _strongest(self, feats):
         n = len(feats)
         if n == 0 or feats.descriptors is None:
@@ -291,27 +317,21 @@ class Localizer:
         return feats.descriptors[np.sort(keep)]
 
     def votes(self, features) -> np.ndarray:
-        """Shortlist votes of every keyframe for a frame's features."""
+        """Shortlist votes of every keyframe for a frame's features.
+
+        Each of the frame's ``vote_features`` strongest descriptors votes once
+        for every keyframe among its ``vote_neighbours`` nearest keyframe
+        descriptors within ``vote_max_distance`` bits, found by the
+        ``settings.retrieval`` index (:class:`kfcore.mapping.retrieval.VoteIndex`).
+        """
         k = len(self.kmap)
-        votes = np.zeros(k, np.int64)
-        if self._index_desc is None:
-            return votes
+        if self._vote_index is None:
+            return np.zeros(k, np.int64)
         q = self._strongest(features)
         if q is None:
-            return votes
-        kn = min(self.vote_neighbours, len(self._index_desc))
-        # the knnMatch search as arrays (cv2.batchDistance: same neighbours, same ties)
-        dist, nidx = cv2.batchDistance(np.ascontiguousarray(q), self._index_desc, cv2.CV_32S,
-                                       normType=cv2.NORM_HAMMING, K=kn)
-        ok = (nidx >= 0) & (dist <= self.vote_max_distance)
-        owner = np.where(ok, self._index_owner[np.maximum(nidx, 0)], -1)
-        owner.sort(axis=1)
-        # one vote per (descriptor, keyframe): the first of each run of equal owners
-        first = np.ones(owner.shape, dtype=bool)
-        first[:, 1:] = owner[:, 1:] != owner[:, :-1]
-        first &= owner >= 0
-        votes += np.bincount(owner[first], minlength=k)[:k]
-        return votes
+            return np.zeros(k, np.int64)
+        return self._vote_index.votes(q, neighbours=self.vote_neighbours,
+                                      max_distance=self.vote_max_distance)
 
     def check_frame(self, image, *, name: str = "frame") -> np.ndarray:
         img = as_gray_uint8(image, name=name)
@@ -320,7 +340,8 @@ class Localizer:
         return img
 
     def localize(self, image, *, frame_index: int = 0, features=None,
-                 keep_match: bool = False, shortlist: bool = True) -> FrameLocalization:
+                 keep_match: bool = False, shortlist: bool = True,
+                 candidates=None) -> FrameLocalization:
         """Localize one frame (see the module docstring).
 
         Parameters
@@ -335,19 +356,49 @@ class Localizer:
             Keep the full :class:`MatchResult` with the best keyframe.
         shortlist : bool
             Use the shortlist (when the localizer has one).
+        candidates : sequence of int, optional
+            Compare only these keyframes (in this order, staged as a shortlist;
+            no votes, no fall-back to the other keyframes): a tracker that knows
+            roughly where the frame is (:mod:`kfcore.mapping.tracking`). The
+            ambiguity check then sees only these keyframes too.
         """
+        if candidates is not None:
+            candidates = self._check_candidates(candidates)
         with single_threaded_opencv():
             return self._localize(image, frame_index=frame_index, features=features,
-                                  keep_match=keep_match, shortlist=shortlist)
+                                  keep_match=keep_match, shortlist=shortlist,
+                                  candidates=candidates)
 
-    def _localize(self, image, *, frame_index, features, keep_match, shortlist):
+    def _check_candidates(self, candidates) -> np.ndarray:
+        """The ``candidates`` of :meth:`localize` as unique keyframe indices (one-line errors)."""
+        try:
+            arr = np.asarray(candidates)
+        except (TypeError, ValueError):
+            arr = np.asarray([None])
+        if arr.ndim != 1 or arr.size == 0 or not (np.issubdtype(arr.dtype, np.integer)
+                                                  and arr.dtype != np.bool_):
+            raise ValueError("candidates must be a non-empty sequence of keyframe indices, "
+                             f"got {candidates!r}")
+        k = len(self.kmap)
+        if arr.min() < 0 or arr.max() >= k:
+            raise ValueError(f"candidates must be keyframe indices 0..{k - 1} of this map, "
+                             f"got {int(arr.min()) if arr.min() < 0 else int(arr.max())}")
+        if np.unique(arr).size != arr.size:
+            raise ValueError("candidates must not repeat a keyframe")
+        return arr.astype(np.int64)
+
+    def _localize(self, image, *, frame_index, features, keep_match, shortlist,
+                  candidates=None):
         img = self.check_frame(image, name=f"frame {frame_index}")
         feats = compute_features(img, self.params) if features is None else features
         k = len(self.kmap)
         sims = np.full(k, np.nan)
         results = {}
         votes = None
-        if shortlist and self.shortlist is not None:
+        if candidates is not None:
+            order = candidates
+            first = order
+        elif shortlist and self.shortlist is not None:
             votes = self.votes(feats)
             order = np.argsort(-votes, kind="stable")
             first = order[:self.shortlist]
@@ -362,7 +413,7 @@ class Localizer:
         order_seen: list[int] = []
         # the bound is used with the shortlist only: without one, every keyframe is matched
         # in full (the reference the shortlist is measured against)
-        use_bound = self.skip_by_bound and votes is not None
+        use_bound = self.skip_by_bound and (votes is not None or candidates is not None)
 
         def run(indices):
             if not use_bound:
@@ -418,7 +469,7 @@ class Localizer:
 
         run(first)
         fell_back = False
-        if np.nanmax(sims) < self.min_similarity and len(first) < k:
+        if np.nanmax(sims) < self.min_similarity and len(first) < k and candidates is None:
             run(order[len(first):])
             fell_back = True
         best = int(np.nanargmax(sims))
@@ -426,7 +477,7 @@ class Localizer:
         res = results[best]
         rel = None if res.relative_pose is None else np.asarray(res.relative_pose, np.float64)
         reached = s >= self.min_similarity and s > 0 and rel is not None
-        guess = compose(self.kmap.poses[best], rel) if reached else None
+        guess = self.place_of(best, rel) if reached else None
         other = (self._other_place(best, s, guess, img, feats, sims, results, preps, order_seen,
                                    skipped, bounds, searches)
                  if reached and self.settings.ambiguity_ratio is not None else None)
@@ -489,7 +540,7 @@ class Localizer:
                 continue
             if res_i.relative_pose is None:
                 continue
-            place = compose(self.kmap.poses[i], np.asarray(res_i.relative_pose, np.float64))
+            place = self.place_of(i, res_i.relative_pose)
             if not different_place(place, guess, **sep):
                 continue
             if i not in results:
@@ -511,7 +562,7 @@ class Localizer:
                     skipped.remove(i)
                 if done.relative_pose is None:
                     continue
-                place = compose(self.kmap.poses[i], np.asarray(done.relative_pose, np.float64))
+                place = self.place_of(i, done.relative_pose)
                 if not different_place(place, guess, **sep):
                     continue
             s_i = float(sims[i])

@@ -25,7 +25,8 @@ from kfcore.mapping.localization_evidence import AMBIGUOUS, LOCALIZED, NOT_LOCAL
 from kfcore.mapping.localize import FrameLocalization, Localizer
 from kfcore.matching.features import compute_features
 
-__all__ = ["LocalizationRun", "localize_frames", "ShortlistRecall", "shortlist_recall"]
+__all__ = ["LocalizationRun", "localize_frames", "run_from_localizations", "ShortlistRecall",
+           "shortlist_recall"]
 
 
 @dataclass
@@ -75,6 +76,17 @@ class LocalizationRun:
         Ceiling points of the best match.
     covariance : (N, 3, 3) float64 or None
         First-order covariance of ``guess_poses`` (NaN where unknown).
+    hypotheses : (N,) int64 or None
+        Tracking only (:func:`kfcore.mapping.tracking.track_frames`): pose
+        hypotheses alive after the frame.
+    resolved_by_track : (N,) bool or None
+        Tracking only: the frame matched several places on its own and the
+        path decided between them.
+    global_search : (N,) bool or None
+        Tracking only: the frame was compared with the whole map (start, lost,
+        or the periodic check for other places).
+    tracker_settings : dict or None
+        Tracking only: the :class:`kfcore.mapping.params.TrackerParams`.
     """
 
     frame_index: np.ndarray
@@ -99,6 +111,10 @@ class LocalizationRun:
     similarity_ratio: np.ndarray | None = None
     n_ceiling_points: np.ndarray | None = None
     covariance: np.ndarray | None = None
+    hypotheses: np.ndarray | None = None
+    resolved_by_track: np.ndarray | None = None
+    global_search: np.ndarray | None = None
+    tracker_settings: dict | None = None
 
     def __len__(self):
         return int(self.frame_index.size)
@@ -140,6 +156,10 @@ class LocalizationRun:
         def col(values, fill):
             return values if values is not None else np.full(n, fill)
 
+        tracking = {} if self.hypotheses is None else {
+            "hypotheses": self.hypotheses,
+            "resolved_by_track": col(self.resolved_by_track, False).astype(int),
+            "global_search": col(self.global_search, False).astype(int)}
         return pd.DataFrame({
             "frame_index": self.frame_index, "timestamp": self.timestamp,
             "localized": self.localized.astype(int),
@@ -153,7 +173,7 @@ class LocalizationRun:
             "sigma_x_m": np.sqrt(cov[:, 0, 0]), "sigma_y_m": np.sqrt(cov[:, 1, 1]),
             "sigma_heading_deg": np.degrees(np.sqrt(cov[:, 2, 2])),
             "n_compared": self.n_compared, "fell_back": self.fell_back.astype(int),
-            "reason": [r or "" for r in self.reasons],
+            "reason": [r or "" for r in self.reasons], **tracking,
         })
 
     def write_tum(self, path, *, emit_ambiguous: bool = False) -> None:
@@ -249,6 +269,16 @@ def localize_frames(localizer: Localizer, source, *, timestamps=None, workers: i
             bar.close()
     if not out and not cancelled:
         raise ValueError("the frame source is empty: no frames to localize")
+    return run_from_localizations(out, localizer, timestamps=timestamps, cancelled=cancelled)
+
+
+def run_from_localizations(out: list, localizer, *, timestamps=None,
+                           cancelled: bool = False) -> LocalizationRun:
+    """A :class:`LocalizationRun` of per-frame :class:`FrameLocalization` results, in order.
+
+    ``timestamps`` as in :func:`localize_frames`; ``localizer`` gives the map
+    size, the threshold and the settings recorded.
+    """
     settings = getattr(localizer, "settings", None)
     k = len(localizer.kmap)
     idx = np.array([l.frame_index for l in out], dtype=np.int64)

@@ -29,12 +29,17 @@ def _free_port() -> int:
 
 
 def _wait_http(url: str, proc: subprocess.Popen, log: Path, timeout: float = 120.0) -> None:
+    """Wait until the page answers. Each request may take the rest of the time: the server
+    builds a whole page per request, and on a loaded machine that takes more than a few
+    seconds; a request given up early leaves the server building it while the next queues
+    behind, so a short per-request timeout never gets an answer."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if proc.poll() is not None:
             raise RuntimeError(f"panel serve exited with {proc.returncode}:\n{log.read_text()}")
+        left = max(5.0, timeout - (time.monotonic() - t0))
         try:
-            with urllib.request.urlopen(url, timeout=5) as r:
+            with urllib.request.urlopen(url, timeout=left) as r:
                 if r.status == 200:
                     return
         except (urllib.error.URLError, ConnectionError, TimeoutError, OSError):

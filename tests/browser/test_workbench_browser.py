@@ -281,3 +281,48 @@ def test_a_hostile_shared_map_runs_no_script(server, new_page, artifacts_dir):
     assert dialogs == [], dialogs
     assert pg.locator("img[src='x'], img[src='y'], svg[onload]").count() == 0
     assert p.errors == [], p.errors
+
+
+def test_localization_by_status_and_the_runner_up_pair(server, new_page, artifacts_dir):
+    """Issue #13: the frames of a run by status (legend of the three), and a chosen frame's
+    best and runner-up keyframe side by side, each with its S, and the status line."""
+    p = new_page()
+    pg = p.page
+    open_workbench(pg, server.url())
+    show_tab(pg, "Map")
+    pg.locator(".kf-localize button").click()
+    expect(pg.locator(".kf-localize-status")).to_contain_text("frames localized",
+                                                              timeout=180_000)
+    legend = pg.locator(".kf-status-legend")
+    expect(legend).to_contain_text(re.compile(r"(^|[^t] )localized \(\d+, at the pose\)"),
+                                   timeout=ACTION_TIMEOUT)
+    expect(legend).to_contain_text(re.compile(r"ambiguous \(\d+, hollow, at the best guess\)"))
+    expect(legend).to_contain_text(re.compile(r"not localized \(\d+, at the true position\)"))
+    set_number(pg, ".kf-loc-frame", 20)
+    line = pg.locator(".kf-loc-status-line")
+    expect(line).to_contain_text("frame 20:", timeout=ACTION_TIMEOUT)
+    expect(line).to_contain_text(re.compile(r"best keyframe \d+ S = [0-9.]+"))
+    best, runner_up = pg.locator(".kf-pair-best"), pg.locator(".kf-pair-runner-up")
+    expect(best).to_contain_text(re.compile(r"best: keyframe \d+, S = [0-9.]+"),
+                                 timeout=ACTION_TIMEOUT)
+    expect(runner_up).to_contain_text(re.compile(r"runner-up: (keyframe \d+, S = [0-9.]+, "
+                                                 r"ratio [0-9.]+|none \(no other place)"))
+    expect(pg.locator(".kf-pair-frame")).to_contain_text("frame 20")
+    # side by side: the frame, then the best, then the runner-up, on one row
+    boxes = [pg.locator(f".kf-plot-pair-{r} canvas").first for r in ("frame", "best",
+                                                                       "runner-up")]
+    for b in boxes:
+        expect(b).to_be_visible(timeout=ACTION_TIMEOUT)
+    (f, b, r) = [b.bounding_box() for b in boxes]
+
+    def shared_height(u, v):
+        return min(u["y"] + u["height"], v["y"] + v["height"]) - max(u["y"], v["y"])
+
+    # one row (each pair of images shares most of its height), left to right
+    assert shared_height(f, b) > 0.8 * b["height"] and shared_height(b, r) > 0.8 * b["height"], (
+        f, b, r)
+    assert f["x"] + f["width"] <= b["x"] + 1 and b["x"] + b["width"] <= r["x"] + 1, (f, b, r)
+    pg.locator(".kf-localization-view").scroll_into_view_if_needed()
+    pg.wait_for_timeout(1500)
+    pg.screenshot(path=str(artifacts_dir / "workbench_localization_status.png"), full_page=True)
+    assert p.errors == [], p.errors

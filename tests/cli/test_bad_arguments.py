@@ -47,6 +47,7 @@ BASE = {
     "pairs": ["pairs", "{few}", "--quiet"],
     "mosaic": ["mosaic", "{map}", "--out", "mosaic.png"],
     "simulate": ["simulate", "tiny", "--out", "sim", "--quiet"],
+    "places": ["places", "{map}"],
 }
 
 CAMERA_CASES = [("--camera", "nope.yaml"), ("--fx", "0"), ("--fx", "nan"), ("--fy", "-2"),
@@ -70,6 +71,9 @@ CATALOGUE = [
                       ("--workers", "-1"), ("--workers", "0"), ("--workers", "257"),
                       ("--origin", "1,2"), ("--origin", "1,2,nan"), ("--features", "surf"),
                       ("--n-features", "0")]),
+    Case("build", "--odometry", ("--odometry", "nope.tum")),
+    Case("build", "--odometry", ("--odometry", "empty.tum"), make=("empty.tum",)),
+    Case("build", "--odometry", ("--odometry", "adir"), make=("adir/",)),
     # kf localize
     Case("localize", "--out", ("--out", "taken"), make=("taken/",)),
     Case("localize", "--out", ("--out", "nodir/traj.tum")),
@@ -81,6 +85,12 @@ CATALOGUE = [
                          ("--shortlist", "-1"), ("--max-searches", "-1"), ("--workers", "0"),
                          ("--frames", "nope.csv"), ("--fps", "0"), ("--fps", "-3"),
                          ("--fps", "inf")]),
+    *_cases("localize", [("--retrieval", "tree")]),
+    *_cases("demo", [("--retrieval", "tree")]),
+    # kf places
+    *_cases("places", [("--from", "rooms"), ("--max-ncut", "0"), ("--max-ncut", "nan"),
+                       ("--max-ncut", "3"), ("--min-place-keyframes", "0"),
+                       ("--min-place-keyframes", "1.5")]),
     # kf eval
     *_cases("eval", [("--frames", "nope.csv"), ("--scene", "nope.yaml"), ("--max-diff", "-1"),
                      ("--max-diff", "nan"), ("--kidnap-tolerance", "-1")]),

@@ -23,6 +23,7 @@ from kfcore.cli import main as kf_main
 from kfcore.io.annotations import Annotations
 from kfcore.io.store import StoreError, load_map, read_store_info, save_map
 from kfcore.keyframe_map import synthetic_keyframe_map
+from kfcore.mapping import map_health
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +96,11 @@ def test_info_summarises_a_good_store(store, template, capsys):
     assert "keyframes      9 (64x48 px)" in out and "annotations    0 labels" in out
     assert "1 notes" in out
     assert kf_main(["info", str(store), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == read_store_info(store)
+    printed = json.loads(capsys.readouterr().out)
+    # kf info adds the map's health (kfcore.mapping.map_health) to the store summary
+    assert printed.pop("health") == map_health(load_map(store)).as_dict()
+    assert printed.pop("health_lines") == map_health(load_map(store)).lines()
+    assert printed == read_store_info(store)
 
 
 @pytest.mark.bad_input

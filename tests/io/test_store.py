@@ -215,7 +215,8 @@ def test_plain_zarr_and_xarray_read_the_store_without_kfcore(tmp_path, saved, km
     np.testing.assert_array_equal(out["pose"], kmap.poses)
     assert out["pose_attrs"]["components"] == ["x", "y", "heading"]
     assert out["pose_attrs"]["units"] == ["m", "m", "rad"]
-    assert out["xr_dims"] == {"keyframe": k, "row": h, "col": w, "pose_component": 3}
+    assert out["xr_dims"] == {"keyframe": k, "row": h, "col": w, "pose_component": 3,
+                              "pose_component_2": 3}
     assert out["xr_image_dims"] == ["keyframe", "row", "col"] and out["xr_image_dtype"] == "uint8"
     np.testing.assert_array_equal(out["xr_pose"], kmap.poses)  # no fill-value masking
     assert out["xr_frame_index"] == kmap.frame_indices.tolist()
@@ -272,8 +273,9 @@ BAD_STORES = {
     "foreign": (lambda p: _edit_root(p, lambda d: d["attributes"].pop("kfmap")), "not a kfmap keyframe map"),
     "other schema": (lambda p: _edit_root(p, lambda d: d["attributes"]["kfmap"].update(schema="x")),
                      "not a kfmap keyframe map"),
-    "newer": (lambda p: _edit_root(p, lambda d: d["attributes"]["kfmap"].update(schema_version=2)),
-              "schema version 2, newer than this software reads"),
+    "newer": (lambda p: _edit_root(p, lambda d: d["attributes"]["kfmap"].update(
+        schema_version=SCHEMA_VERSION + 1)),
+              f"schema version {SCHEMA_VERSION + 1}, newer than this software reads"),
     "bad version": (lambda p: _edit_root(p, lambda d: d["attributes"]["kfmap"].update(schema_version="1")),
                     "schema_version is '1'"),
     "bad camera": (lambda p: _edit_root(p, lambda d: d["attributes"]["camera"].pop("ceiling_height")),
@@ -662,8 +664,50 @@ def test_verify_store_checks_what_load_checks(saved):
 def test_kf_info_command(saved, capsys):
     assert kf_main(["info", str(saved)]) == 0
     out = capsys.readouterr().out
-    assert "schema         kfmap.keyframe_map version 1" in out
+    assert f"schema         kfmap.keyframe_map version {SCHEMA_VERSION}" in out
     assert "keyframes      9 (64x48 px)" in out and "segments       2" in out
     assert "ceiling height 2.5 m" in out and "annotations    0 labels" in out
     assert kf_main(["info", str(saved), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["n_keyframes"] == 9
+
+
+def test_a_version_1_store_still_reads_with_the_defaults_of_version_2(tmp_path):
+    """Maps written before schema 2 (no covariances, link kinds, checks) load unchanged."""
+    import shutil
+    from kfcore.io.store_format import ARRAY_LAYOUT_V2
+
+    kmap = synthetic_keyframe_map(5, seed=3)
+    kmap.covariances = np.tile(np.eye(3) * 1e-4, (5, 1, 1))
+    path = save_map(kmap, tmp_path / "v2.zarr")
+    assert load_map(path).covariances is not None
+    for group, name in ARRAY_LAYOUT_V2:
+        shutil.rmtree(path / group / name)
+    _edit_root(path, lambda d: d["attributes"]["kfmap"].update(schema_version=1))
+    old = load_map(path)
+    assert old.covariances is None
+    assert all(link.verified and link.kind == "chain" and link.note is None for link in old.links)
+    assert all(w.check is None and w.continuous is None for w in old.windows)
+    np.testing.assert_array_equal(old.poses, kmap.poses)
+
+
+def test_version_2_fields_round_trip(tmp_path):
+    """Link kind / verified / note, window checks and continuity, covariances survive a save."""
+    from kfcore.keyframe_map import MapLink
+
+    kmap = synthetic_keyframe_map(6, seed=4)
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(6, 3, 3))
+    kmap.covariances = a @ a.transpose(0, 2, 1)
+    kmap.links.append(MapLink(src=0, dst=3, relative_pose=[1.0, 0.0, 0.1], n_points=20,
+                              residual_px=0.5, similarity=40.0, verified=False,
+                              note="moves keyframes 4.1 sigma beyond their uncertainty"))
+    kmap.windows[0].continuous = np.arange(kmap.windows[0].similarity.size) % 2 == 0
+    kmap.windows[0].check = "chosen frame rejected: jump of 3.00 m"
+    back = load_map(save_map(kmap, tmp_path / "m.zarr"))
+    np.testing.assert_allclose(back.covariances, kmap.covariances)
+    last = back.links[-1]
+    assert (last.kind, last.verified, last.note) == ("closure", False, kmap.links[-1].note)
+    assert back.links[0].kind == "chain" and back.links[0].verified
+    np.testing.assert_array_equal(back.windows[0].continuous, kmap.windows[0].continuous)
+    assert back.windows[0].check == kmap.windows[0].check
+    assert back.windows[1].check is None and back.windows[1].continuous is None

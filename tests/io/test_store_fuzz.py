@@ -32,7 +32,7 @@ import pytest
 from kfcore.cli import main as kf_main
 from kfcore.io.annotations import Annotations
 from kfcore.io.store import StoreError, load_map, save_map
-from kfcore.io.store_format import ARRAY_LAYOUT
+from kfcore.io.store_format import SCHEMA_VERSION, array_layout
 from kfcore.keyframe_map import KeyframeMap, synthetic_keyframe_map
 
 K = 3  # keyframes of the fuzzed map: one segment, K - 1 links, K windows
@@ -44,9 +44,10 @@ SIGN, NOTE = "<sign>", "<note>"
 def _store_files() -> list[str]:
     """Every file of the fuzzed store, relative to it (item ids as placeholders)."""
     files = ["zarr.json"]
-    for group in sorted({g for g, _n in ARRAY_LAYOUT}):
+    layout = array_layout(SCHEMA_VERSION)
+    for group in sorted({g for g, _n in layout}):
         files.append(f"{group}/zarr.json")
-    for (group, name), (dims, _dtype) in ARRAY_LAYOUT.items():
+    for (group, name), (dims, _dtype) in layout.items():
         key = f"{group}/{name}"
         files.append(f"{key}/zarr.json")
         if key == "keyframes/image":

@@ -20,12 +20,19 @@ def test_build_map_poses_match_ground_truth(tiny_map):
     assert err.max() < 0.05, err
     dh = np.abs((kmap.poses[:, 2] - true[:, 2] + np.pi) % (2 * np.pi) - np.pi)
     assert np.degrees(dh).max() < 1.0
-    # links: consecutive, with their quality, and consistent with the poses
-    assert [(l.src, l.dst) for l in kmap.links] == [(n, n + 1) for n in range(len(kmap) - 1)]
+    # links: the chain of consecutive keyframes, verified, with their quality; the loop
+    # closures (found by appearance too) verified or kept with why not; every used link
+    # consistent with the poses of the pose graph
+    chain = [l for l in kmap.links if l.kind == "chain"]
+    assert [(l.src, l.dst) for l in chain] == [(n, n + 1) for n in range(len(kmap) - 1)]
+    assert all(l.verified and l.note.startswith("verified") for l in chain)
+    assert {l.kind for l in kmap.links} <= {"chain", "closure"}
     for l in kmap.links:
         assert l.n_points >= 6 and l.similarity > 0 and 0 <= l.residual_px < 3
+        assert l.verified or l.note
+    for l in kmap.used_links:
         np.testing.assert_allclose(compose(kmap.poses[l.src], l.relative_pose)[:2],
-                                   kmap.poses[l.dst][:2], atol=1e-9)
+                                   kmap.poses[l.dst][:2], atol=0.01)
     assert kmap.params["keyframes"] == {"window": 15, "ratio": 0.5}
     assert kmap.params["match"]["feature_type"] == "orb"
     prov = kmap.provenance

@@ -33,6 +33,8 @@ def _with_twin(kmap: KeyframeMap, j: int) -> KeyframeMap:
         frame_indices=np.append(kmap.frame_indices, kmap.frame_indices[-1] + 1),
         poses=np.vstack([kmap.poses, pose]),
         segments=np.append(kmap.segments, kmap.segments[-1] + 1).astype(kmap.segments.dtype),
+        covariances=None if kmap.covariances is None else np.concatenate(
+            [kmap.covariances, kmap.covariances[j:j + 1]]),
     )
 
 

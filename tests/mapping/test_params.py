@@ -20,7 +20,10 @@ from kfcore.mapping.params import DEFAULT_MIN_SIMILARITY, LocalizerParams, PoseG
 def test_pose_graph_defaults_are_the_former_refine_poses_defaults():
     assert PoseGraphParams().to_dict() == {
         "max_distance_m": None, "max_candidates": 6, "gate_m": 1.0, "gate_deg": 15.0,
-        "min_points": 12, "min_similarity_share": 0.25, "sigma_m": 0.02, "sigma_deg": 0.5}
+        "min_points": 12, "min_similarity_share": 0.25, "sigma_m": 0.02, "sigma_deg": 0.5,
+        # the verified closures (issue #9): uncertainty gate and confirmation
+        "chi2_gate": 16.27, "min_confirmations": 1, "confirm_keyframes": 2,
+        "confirm_m": 0.15, "confirm_deg": 3.0, "max_retrieved": 2}
 
 
 def test_localizer_defaults_are_the_former_localizer_defaults():
@@ -29,7 +32,9 @@ def test_localizer_defaults_are_the_former_localizer_defaults():
         "min_similarity": 10.0, "shortlist": 8, "vote_features": 128, "vote_neighbours": 4,
         "vote_max_distance": 64, "skip_by_bound": True, "max_searches": 3,
         # the place check (localized / ambiguous), added with the frame status
-        "ambiguity_ratio": 0.8, "place_separation_m": 0.5, "place_separation_deg": 30.0}
+        "ambiguity_ratio": 0.7, "place_separation_m": 0.5, "place_separation_deg": 30.0,
+        # the faiss index of the votes (exactly the former brute-force votes)
+        "retrieval": "flat"}
 
 
 # ----------------------------------------------------------------------------- validation

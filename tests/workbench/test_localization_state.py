@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from workbench.frames import FrameStore, open_source
 from workbench.state import LocalizationState, MapState
@@ -52,3 +53,33 @@ def test_new_map_clears_the_trajectory(session, demo, tmp_path):
     assert loc.trajectory is not None
     assert maps.save_as(tmp_path / "again.zarr")
     assert loc.trajectory is None and loc.similarities is not None
+
+
+def test_track_toggle_runs_the_tracker_on_the_frames_in_order(session, demo, monkeypatch):
+    from workbench.state import localization as module
+
+    calls = []
+    real = module.track_frames
+
+    def spy(localizer, source, **kw):
+        calls.append(kw)
+        return real(localizer, source, **kw)
+
+    monkeypatch.setattr(module, "track_frames", spy)
+    maps = MapState(session)
+    info = open_source(demo.localize)
+    few = FrameStore(info.frames.read, 10)
+    loc = LocalizationState(session, maps, frames=few, groundtruth=info.groundtruth)
+    loc.track = True
+    loc.run(wait=True)
+    assert len(calls) == 1 and loc.message.startswith("tracked: "), loc.message
+    stamps = calls[0]["timestamps"]                   # the frames table's seconds
+    gt = info.groundtruth.set_index("index")["timestamp"]
+    assert stamps[3] == pytest.approx(float(gt.loc[3]))
+    t = loc.trajectory
+    assert len(t) == 10 and set(t["status"]) <= {"localized", "ambiguous", "not_localized"}
+    err = t.loc[t["localized"], "error_m"]
+    assert len(err) >= 8 and float(err.max()) < 0.10, t
+    loc.track = False                                 # back to each frame alone
+    loc.run(wait=True)
+    assert len(calls) == 1 and not loc.message.startswith("tracked")

@@ -5,13 +5,14 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-import pandas as pd
 import param
 
-from kfcore import Cancelled, Localizer, localize_frames
+from kfcore import Cancelled, Localizer, localize_frames, track_frames
+from kfcore.io import frame_timestamps
 from kfcore.mapping import DEFAULT_MIN_SIMILARITY
 from workbench.frames import FrameStore
 from workbench.state.background import BackgroundWork
+from workbench.state.localization_table import frame_evidence, run_table, status_counts
 from workbench.state.maps import MapState
 from workbench.state.messages import error_message
 from workbench.state.session import Session
@@ -40,9 +41,21 @@ class LocalizationState(BackgroundWork, param.Parameterized):
     true_pose = param.Parameter(default=None, doc="Ground-truth pose of `frame` (when known).")
     reason = param.String(default="", doc="Why `frame` is not localized.")
     trajectory = param.Parameter(default=None,
-                                 doc="pandas.DataFrame, a row per frame: index, x, y, heading, "
-                                     "localized, keyframe, similarity (+ true_x, true_y, "
-                                     "error_m, region, kidnapped with ground truth)")
+                                 doc="pandas.DataFrame, a row per frame (workbench.state."
+                                     "localization_table.run_table): index, x, y, heading, "
+                                     "localized, status, keyframe, similarity, runner_up, ... "
+                                     "(+ true_x, true_y, error_m, region, kidnapped with "
+                                     "ground truth)")
+    chosen = param.Integer(default=None, allow_None=True,
+                           doc="Frame of the run whose evidence is shown (best and runner-up "
+                               "keyframe); None: no run yet.")
+    track = param.Boolean(default=False,
+                          doc="Localize the run by tracking pose hypotheses over the frames in "
+                              "order (kfcore.track_frames: the path tells identical places "
+                              "apart) instead of each frame alone (kfcore.localize_frames).")
+    #: frames per second assumed for tracking when the frames come without timestamps
+    #: (as ``kf localize --fps``)
+    DEFAULT_FPS = 3.0
     running = param.Boolean(default=False)
     progress = param.Number(default=0.0, bounds=(0.0, 1.0))
     message = param.String(default="")
@@ -61,6 +74,8 @@ class LocalizationState(BackgroundWork, param.Parameterized):
         self._localizer = None
         self._cancel = threading.Event()
         self._thread = None
+        #: the frames of the last finished run (their images are shown with its evidence)
+        self.run_frames = self.frames
         #: how to run the refresh after a map / parameter change: ``scheduler(fn)``;
         #: calls at once by default (a view may defer it to its event loop)
         self.scheduler = lambda fn: fn()
@@ -73,7 +88,7 @@ class LocalizationState(BackgroundWork, param.Parameterized):
 
     def _on_map(self, *events):
         self._localizer = None
-        self.trajectory = None
+        self.param.update(trajectory=None, chosen=None)
         self.scheduler(self.update_similarities)
 
     @property
@@ -130,18 +145,34 @@ class LocalizationState(BackgroundWork, param.Parameterized):
 
     # -- a whole run -------------------------------------------------------------
     def _table(self, run, groundtruth):
-        traj = pd.DataFrame({"index": run.frame_index, "x": run.poses[:, 0], "y": run.poses[:, 1],
-                             "heading": run.poses[:, 2], "localized": run.localized,
-                             "keyframe": run.keyframe, "similarity": run.similarity})
-        if groundtruth is not None and {"x", "y"} <= set(groundtruth.columns):
-            gt = groundtruth.copy()
-            if "index" not in gt.columns:
-                gt["index"] = np.arange(len(gt))
-            keep = ["index", "x", "y"] + [c for c in ("region", "kidnapped") if c in gt.columns]
-            gt = gt[keep].rename(columns={"x": "true_x", "y": "true_y"})
-            traj = traj.merge(gt, on="index", how="left")
-            traj["error_m"] = np.hypot(traj["x"] - traj["true_x"], traj["y"] - traj["true_y"])
-        return traj
+        return run_table(run, groundtruth)
+
+    @property
+    def evidence(self):
+        """The :class:`workbench.state.localization_table.FrameEvidence` of :attr:`chosen`
+        (None without a run)."""
+        if self.trajectory is None or self.chosen is None:
+            return None
+        return frame_evidence(self.trajectory, self.chosen)
+
+    def choose(self, frame_index: int) -> bool:
+        """Show the evidence of frame ``frame_index`` of the run; a frame not in it sets
+        :attr:`message` and keeps the choice. True when chosen."""
+        try:
+            frame_evidence(self.trajectory, frame_index)
+        except ValueError as exc:
+            self.message = error_message(exc)
+            return False
+        self.chosen = int(frame_index)
+        return True
+
+    def _timestamps(self, groundtruth):
+        """Seconds per frame index for tracking: the frames table's ``timestamp`` column,
+        else ``index / DEFAULT_FPS`` (the tracker's gates grow with time)."""
+        if groundtruth is not None and "timestamp" in groundtruth.columns:
+            return frame_timestamps(groundtruth)
+        fps = self.DEFAULT_FPS
+        return lambda i: i / fps
 
     def _run(self, frames, groundtruth):
         try:
@@ -154,17 +185,28 @@ class LocalizationState(BackgroundWork, param.Parameterized):
             def progress(done, total):
                 self.progress = min(1.0, done / max(len(frames), 1))
 
-            run = localize_frames(loc, source(), progress=progress, cancel=self._cancel)
+            if self.track:
+                run = track_frames(loc, source(), timestamps=self._timestamps(groundtruth),
+                                   progress=progress, cancel=self._cancel)
+            else:
+                run = localize_frames(loc, source(), progress=progress, cancel=self._cancel)
             if run.cancelled:
                 raise Cancelled()
             traj = self._table(run, groundtruth)
             n_loc = int(traj["localized"].sum())
-            msg = f"{n_loc} of {len(traj)} frames localized ({100 * n_loc / max(len(traj), 1):.1f} %)"
+            msg = (("tracked: " if self.track else "")
+                   + f"{n_loc} of {len(traj)} frames localized "
+                     f"({100 * n_loc / max(len(traj), 1):.1f} %)")
+            counts = status_counts(traj)
+            msg += (f", {counts['ambiguous']} ambiguous, {counts['not_localized']} not "
+                    "localized")
             if "error_m" in traj:
                 err = traj.loc[traj["localized"], "error_m"].to_numpy(float)
                 if len(err):
                     msg += f", position RMSE {float(np.sqrt(np.mean(err ** 2))):.3f} m"
-            self.param.update(trajectory=traj, message=msg, progress=1.0)
+            first = int(traj["index"].iloc[0]) if len(traj) else None
+            self.run_frames = frames
+            self.param.update(trajectory=traj, chosen=first, message=msg, progress=1.0)
         except Cancelled:
             self.message = "localization cancelled"
         except Exception as exc:

@@ -4,7 +4,9 @@ Each view takes its state object(s) from :mod:`workbench.state`, builds its
 widgets and HoloViews plots (:mod:`workbench.plots`) and shows them; all the
 work happens in the state. One module per view: :class:`PairInspector`,
 :class:`KeyframeStepper`, :class:`MapView`, :class:`SimilarityCurves`,
-:class:`AnnotationPanel`, :class:`MapsPanel`, and :class:`Workbench` (all of
+:class:`AnnotationPanel`, :class:`MapsPanel`, :class:`LocalizationView` (a
+run by frame status, a chosen frame's best and runner-up keyframe; shown in the
+map view), and :class:`Workbench` (all of
 them in tabs). The same objects are shown by ``apps/workbench.py`` and in a
 notebook cell::
 
@@ -17,10 +19,11 @@ notebook cell::
 from workbench.views.annotation_panel import AnnotationPanel
 from workbench.views.keyframe_stepper import KeyframeStepper
 from workbench.views.layout import Workbench
+from workbench.views.localization_view import LocalizationView
 from workbench.views.map_view import MapView
 from workbench.views.maps_panel import MapsPanel
 from workbench.views.pair_inspector import PairInspector
 from workbench.views.similarity_curves import SimilarityCurves
 
 __all__ = ["PairInspector", "KeyframeStepper", "MapView", "SimilarityCurves", "AnnotationPanel",
-           "MapsPanel", "Workbench"]
+           "MapsPanel", "Workbench", "LocalizationView"]

@@ -102,8 +102,11 @@ class Poller:
             self._cb = None  # no event loop to poll from: the next action refreshes
 
     def _step(self):
+        # read before the tick: the last tick then always comes after the work ended (read
+        # after it, work ending between the two would stop the polling without a last look)
+        running = self._is_running()
         self._tick()
-        if not self._is_running():
+        if not running:
             cb, self._cb = self._cb, None
             if cb is not None:
                 cb.stop()

@@ -10,9 +10,21 @@ import param
 
 from workbench import plots
 from workbench.state import Session, StepperState
+from workbench.state.map_health import window_check
 from workbench.views.common import Poller, View, html_escape
 
-__all__ = ["KeyframeStepper"]
+__all__ = ["KeyframeStepper", "check_html"]
+
+
+def check_html(check: str | None) -> str:
+    """The verification decision of a window as a line: green when verified, red with the
+    reason otherwise, nothing for a map built before the check existed."""
+    if check is None:
+        return ""
+    ok = check.startswith("verified")
+    color, mark = ("#1b5e20", "&#10003;") if ok else ("#b71c1c", "&#10007;")
+    return (f'<div class="kf-window-check kf-window-check-{"ok" if ok else "rejected"}" '
+            f'style="color:{color};font-size:13px">{mark} check: {html_escape(check)}</div>')
 
 
 class KeyframeStepper(View):
@@ -94,6 +106,7 @@ class KeyframeStepper(View):
                     f'<b class="kf-next-keyframe">{chosen}</b> ({html_escape(w.reason)}) '
                     f'&nbsp; step {st.position + 1} of {st.n_steps}'
                     f'{" (end of video)" if st.finished and st.position == st.n_steps - 1 else ""}')
+            text += check_html(window_check(cur))
         if st.message:
             text += f'<div style="color:#555">{html_escape(st.message)}</div>'
         self.status.object = f'<div style="font-size:14px">{text}</div>'

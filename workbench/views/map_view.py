@@ -1,4 +1,6 @@
-"""The map view: keyframe poses over the ceiling mosaic, a clicked keyframe, a localized run."""
+"""The map view: keyframe poses over the ceiling mosaic with the map's trust (links by verdict,
+uncertainty ellipses, unanchored segments, the health summary), a clicked keyframe, and the
+localization of a run (:class:`workbench.views.localization_view.LocalizationView`)."""
 
 from __future__ import annotations
 
@@ -11,7 +13,10 @@ import param
 
 from workbench import plots
 from workbench.state import LocalizationState, MapState, Session
-from workbench.views.common import Poller, View, mosaic_args, status_html
+from workbench.state.map_health import ellipse_scale, health_lines, map_trust
+from workbench.trust_plots import trust_map_plot
+from workbench.views.common import View, html_escape, mosaic_args
+from workbench.views.localization_view import LocalizationView
 
 __all__ = ["MapView"]
 
@@ -31,25 +36,14 @@ class MapView(View):
         self.keyframe_select = pn.widgets.IntInput(label="keyframe", start=0, value=0, width=120,
                                                    css_classes=["kf-map-keyframe"])
         self.keyframe_select.param.watch(lambda e: setattr(self, "selected", int(e.new)), "value")
-        self.localize_button = pn.widgets.Button(label="localize every frame", width=180,
-                                                 color="primary",
-                                                 css_classes=["kf-localize"])
-        self.cancel_button = pn.widgets.Button(label="cancel", width=80, color="danger",
-                                               disabled=True, css_classes=["kf-localize-cancel"])
-        self.progress = pn.indicators.Progress(value=0, max=100, width=200,
-                                               css_classes=["kf-localize-progress"])
-        self.loc_status = pn.pane.HTML("", css_classes=["kf-localize-status"],
-                                       sizing_mode="stretch_width")
-        self.localize_button.on_click(self._localize)
-        self.cancel_button.on_click(lambda e: self.localization.cancel(wait=False))
-        self._poller = Poller(self._refresh_loc, lambda: self.localization.running)
+        self.localization_view = (None if self.localization is None else
+                                  LocalizationView(localization=self.localization, maps=self.maps))
+        self.health = pn.pane.HTML("", css_classes=["kf-map-health"], width=320)
         self.map_pane = pn.pane.HoloViews(self._map_plot(), css_classes=["kf-plot-map"],
                                           linked_axes=False)
         self.info = pn.pane.HTML("", css_classes=["kf-keyframe-info"], width=320)
         self.kf_image = hv.DynamicMap(pn.bind(self._plot_kf, self.param.selected,
                                               self.param.tick))
-        self.traj_pane = pn.pane.HoloViews(self._traj_plot(), css_classes=["kf-plot-trajectory"],
-                                           linked_axes=False)
         self.maps.param.watch(self._on_map, ["version"])
         self.param.watch(self._on_selected, ["selected"])
         self.param.watch(lambda e: setattr(self.map_pane, "object", self._map_plot()),
@@ -68,7 +62,6 @@ class MapView(View):
         self.keyframe_select.end = max(n - 1, 0)
         self.selected = 0
         self.map_pane.object = self._map_plot()
-        self.traj_pane.object = self._traj_plot()
         self.tick += 1
         self._on_selected()
 
@@ -76,10 +69,10 @@ class MapView(View):
         kmap = self.maps.kmap
         if kmap is None:
             return plots.empty_plot("no map open", width=640)
-        el = plots.map_plot(kmap.poses, segments=kmap.segments, width=640,
+        el = trust_map_plot(kmap.poses, map_trust(kmap), segments=kmap.segments, width=640,
                             selected=self.selected if 0 <= self.selected < len(kmap) else None,
-                            title=f"{len(kmap)} keyframes: global poses over the ceiling mosaic "
-                                  "(click a keyframe)", **mosaic_args(self.maps))
+                            title=f"{len(kmap)} keyframes over the ceiling mosaic (click one)",
+                            **mosaic_args(self.maps))
         self.tap.source = el
         return el
 
@@ -93,6 +86,7 @@ class MapView(View):
             self.keyframe_select.value = k
 
     def _on_selected(self, *events):
+        self.health.object = self._health_html()
         kmap = self.maps.kmap
         if kmap is None or not 0 <= self.selected < len(kmap):
             self.info.object = ""
@@ -102,10 +96,19 @@ class MapView(View):
         rows = [f"<b>keyframe {k}</b> = frame {int(kmap.frame_indices[k])}, segment "
                 f"{int(kmap.segments[k])}",
                 f"pose x = {x:.2f} m, y = {y:.2f} m, heading = {math.degrees(h):.1f} deg"]
-        for ln in kmap.links:
+        trust = map_trust(kmap)
+        if trust.covariances is not None and np.isfinite(trust.covariances[k]).all():
+            c = trust.covariances[k]
+            rows.append(f"sigma x = {math.sqrt(max(c[0, 0], 0)):.3f} m, y = "
+                        f"{math.sqrt(max(c[1, 1], 0)):.3f} m, heading = "
+                        f"{math.degrees(math.sqrt(max(c[2, 2], 0))):.2f} deg")
+        for ln, tl in zip(kmap.links, trust.links):
             if k in (ln.src, ln.dst):
                 other = ln.dst if ln.src == k else ln.src
-                rows.append(f"link {ln.src} -> {ln.dst} (with {other}): {ln.n_points} points, "
+                verdict = ("verified" if tl.verified else
+                           f"<b style='color:#b71c1c'>REJECTED</b>: {html_escape(tl.note or '-')}")
+                rows.append(f"{tl.kind} link {ln.src} -> {ln.dst} (with {other}, {verdict}): "
+                            f"{ln.n_points} points, "
                             f"residual {ln.residual_px:.2f} px, S = {ln.similarity:.1f}, "
                             f"d = ({ln.relative_pose[0]:.2f}, {ln.relative_pose[1]:.2f}) m, "
                             f"{math.degrees(ln.relative_pose[2]):.1f} deg")
@@ -118,36 +121,31 @@ class MapView(View):
         return plots.frame_image(kmap.images[selected], title=f"keyframe {selected} "
                                  f"(frame {int(kmap.frame_indices[selected])})", width=320)
 
-    def _traj_plot(self):
-        loc = self.localization
+    def _health_html(self) -> str:
         kmap = self.maps.kmap
-        if loc is None or loc.trajectory is None or kmap is None:
-            return plots.empty_plot("press 'localize every frame' to localize the session's "
-                                    "frames on this map", width=640, height=200)
-        return plots.trajectory_plot(loc.trajectory, keyframe_poses=kmap.poses, width=640,
-                                     **mosaic_args(self.maps))
-
-    def _localize(self, event):
-        self.localization.run()
-        self._refresh_loc()
-        self._poller.start()
-
-    def _refresh_loc(self):
-        loc = self.localization
-        self.progress.value = int(round(100 * loc.progress))
-        self.progress.active = bool(loc.running)
-        self.cancel_button.disabled = not loc.running
-        self.localize_button.disabled = loc.running
-        self.loc_status.object = status_html(loc.message, True)
-        if not loc.running:
-            self.traj_pane.object = self._traj_plot()
+        if kmap is None:
+            return ""
+        style = {"warning": "background:#ffebee;color:#b71c1c;font-weight:bold;font-size:14px;"
+                            "padding:6px 8px;border-left:6px solid #b71c1c",
+                 "bad": "color:#b71c1c", "good": "color:#1b5e20", "info": "color:#333"}
+        rows = [f'<div class="kf-health-{ln.level}" style="{style.get(ln.level, "")};'
+                f'margin:2px 0">{html_escape(ln.text)}</div>' for ln in health_lines(kmap)]
+        cov = map_trust(kmap).covariances
+        if cov is not None:
+            scale = ellipse_scale(cov)
+            rows.append('<div class="kf-ellipse-note" style="color:#555;margin-top:4px">'
+                        "blue ellipses: 2-sigma position uncertainty of each keyframe, "
+                        + ("true to scale" if scale == 1 else
+                           f"drawn {scale:g} times their true size (shapes true)") + "</div>")
+        return ("<div style='font-size:12px'><b>Map health</b>" + "".join(rows) + "</div>")
 
     def __panel__(self):
         side = pn.Column(self.keyframe_select,
                          pn.pane.HoloViews(self.kf_image, css_classes=["kf-plot-map-keyframe"],
                                            linked_axes=False),
                          self.info)
-        loc = pn.Column(pn.pane.Markdown("### Localization on this map"),
-                        pn.Row(self.localize_button, self.cancel_button, self.progress),
-                        self.loc_status, self.traj_pane)
-        return pn.Column(pn.Row(self.map_pane, side), loc, css_classes=["kf-map-view"])
+        side.append(self.health)
+        parts = [pn.Row(self.map_pane, side)]
+        if self.localization_view is not None:
+            parts.append(self.localization_view)
+        return pn.Column(*parts, css_classes=["kf-map-view"])
