@@ -119,12 +119,19 @@ def test_bad_link_check_params_name_the_field(field, value):
 
 
 @settings(max_examples=60, deadline=None)
-@given(velocity=st.tuples(st.floats(-0.2, 0.2), st.floats(-0.2, 0.2), st.floats(-0.2, 0.2)),
+@given(velocity=st.tuples(st.floats(-0.14, 0.14), st.floats(-0.14, 0.14),
+                         st.floats(-0.14, 0.14)),
        wobble=st.lists(st.tuples(st.floats(-0.05, 0.05), st.floats(-0.05, 0.05),
                                  st.floats(-0.05, 0.05)), min_size=1, max_size=30),
        jump_at=st.integers(0, 29), jump=st.floats(1.5, 10.0))
 def test_property_one_big_jump_is_the_only_rejection(velocity, wobble, jump_at, jump):
-    """A path at a steady velocity (small wobbles) is continuous; one fit moved >= 1.5 m is not."""
+    """A path at a steady velocity (small wobbles) is continuous; one fit moved >= 1.5 m is not.
+
+    The steps are small enough that two of them fit the budget of one frame without a
+    trusted fit (0.45 m x 1.25, 20 deg x 1.25): when the jumped fit is the first, the
+    next is predicted from the keyframe itself, with no velocity yet (hypothesis found
+    that case with steps of 12.5 deg: two of them are 25.1 deg, over the 25 deg budget).
+    """
     rel = np.zeros(3)
     poses = []
     for dv in wobble:
