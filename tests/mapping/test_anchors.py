@@ -58,8 +58,7 @@ def test_a_segment_of_another_building_stays_unanchored_and_the_map_says_so(tiny
     run, gt = tiny_run
     other = sim.simulate("kidnap-site", run="study")
     frames = _with_break(run, range(0, 40), range(0, 40), second_run=other)
-    if other.camera != run.camera:
-        pytest.skip("the presets' cameras differ")  # pragma: no cover
+    assert other.camera == run.camera        # the same simulated camera: one video
     kmap = build_map(frames, run.camera, window=15, origin=gt[0], command="test")
     health = map_health(kmap)
     assert kmap.n_segments == 2
