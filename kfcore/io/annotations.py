@@ -39,7 +39,7 @@ import shutil
 
 import numpy as np
 
-from kfcore.io.atomic_swap import fsync_dir
+from kfcore.io.atomic_swap import fsync_dir, remove_entry
 from kfcore.io.store_format import StoreError, read_root_attributes, resolve_store
 
 __all__ = ["Annotations", "ANNOTATION_KINDS", "CSV_COLUMNS", "create_annotations_group",
@@ -100,15 +100,7 @@ def _write_item_dir(kind_dir: Path, key: str, data: bytes) -> None:
 
 
 def _remove_item_dir(kind_dir: Path, key: str) -> bool:
-    item = kind_dir / key
-    trash = kind_dir / f".{key}.{secrets.token_hex(6)}.trash"
-    try:
-        os.rename(item, trash)
-    except FileNotFoundError:
-        return False
-    shutil.rmtree(trash, ignore_errors=True)
-    fsync_dir(kind_dir)
-    return True
+    return remove_entry(kind_dir, key)
 
 
 def create_annotations_group(store_folder) -> Path:

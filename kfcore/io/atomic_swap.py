@@ -32,7 +32,8 @@ import shutil
 import time
 from typing import Any, Callable
 
-__all__ = ["replace_directory", "find_leftovers", "clean_leftovers", "LEFTOVER_KINDS", "fsync_dir"]
+__all__ = ["replace_directory", "find_leftovers", "clean_leftovers", "LEFTOVER_KINDS", "fsync_dir",
+           "remove_entry"]
 
 #: The hidden siblings a replacement uses: the new tree being written, the old
 #: tree set aside (fallback only), a tree being deleted.
@@ -141,6 +142,21 @@ def fsync_dir(folder) -> None:
         pass
     finally:
         os.close(fd)
+
+
+def remove_entry(parent, name: str) -> bool:
+    """Remove ``parent/name`` (a folder) so that a reader sees it whole or gone: renamed to a
+    hidden trash name first, then deleted; ``False`` when it was not there. The one copy used
+    by the annotation items and the place graph."""
+    parent = Path(parent)
+    trash = parent / f".{name}.{secrets.token_hex(6)}.trash"
+    try:
+        os.rename(parent / name, trash)
+    except FileNotFoundError:
+        return False
+    shutil.rmtree(trash, ignore_errors=True)
+    fsync_dir(parent)
+    return True
 
 
 def _fsync_tree(folder: Path) -> None:

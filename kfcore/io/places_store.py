@@ -38,7 +38,7 @@ import warnings
 import numpy as np
 import zarr
 
-from kfcore.io.atomic_swap import fsync_dir
+from kfcore.io.atomic_swap import fsync_dir, remove_entry
 from kfcore.io.store_format import StoreError, read_root_attributes
 
 __all__ = ["PLACES_GROUP", "PLACES_SCHEMA_VERSION", "save_places", "load_places",
@@ -286,12 +286,4 @@ def carry_places(old_folder, new_folder, *, unless_same_as: bytes | None = None)
 def remove_places(store_path) -> bool:
     """Delete the ``places`` group of a store; ``False`` if it had none."""
     folder, _attrs = read_root_attributes(store_path)
-    group = folder / PLACES_GROUP
-    trash = folder / f".{PLACES_GROUP}.{secrets.token_hex(6)}.trash"
-    try:
-        os.rename(group, trash)
-    except FileNotFoundError:
-        return False
-    shutil.rmtree(trash, ignore_errors=True)
-    fsync_dir(folder)
-    return True
+    return remove_entry(folder, PLACES_GROUP)

@@ -150,15 +150,7 @@ def segment_anchors(extraction: KeyframeExtraction, camera, params, links, origi
     main_frame = {0}                      # segments whose poses are in keyframe 0's frame
     for n in starts:
         poses = chain_poses(n, links, seg[:n], origin=origin, anchors=anchors)
-        placed = []            # (S, earlier keyframe, global pose of n, relative pose, match)
-        for m in range(n):
-            if int(seg[m]) not in main_frame:
-                continue                  # an unanchored segment's poses are in another frame
-            res = match(extraction.images[m], extraction.images[n], camera, params,
-                        features_a=f(m), features_b=f(n))
-            if res.relative_pose is not None and res.similarity > 0:
-                rel = np.asarray(res.relative_pose, np.float64)
-                placed.append((float(res.similarity), m, compose(poses[m], rel), rel, res))
+        placed = _placements(extraction, camera, params, f, n, poses, seg, main_frame)
         record = {"segment": int(seg[n]), "keyframe": int(n), "anchored_to": None,
                   "similarity": 0.0, "anchored": False}
         if not placed:
@@ -166,7 +158,6 @@ def segment_anchors(extraction: KeyframeExtraction, camera, params, links, origi
                               "pose, this segment's poses are in a frame of their own")
             records.append(record)
             continue
-        placed.sort(key=lambda item: -item[0])
         best_s, best_m, best_pose, best_rel, best_res = placed[0]
         record.update(anchored_to=int(best_m), similarity=best_s)
         other = next((p for p in placed[1:] if different_place(p[2], best_pose, **sep)), None)
@@ -200,21 +191,37 @@ def segment_anchors(extraction: KeyframeExtraction, camera, params, links, origi
     return anchors, records, anchor_links
 
 
+def _placements(extraction, camera, params, f, target, poses, seg, main_frame, *,
+                before=None) -> list:
+    """Where each earlier keyframe of the map's frame places keyframe ``target``, best ``S`` first.
+
+    Keyframes ``0 .. before - 1`` (default ``target - 1``) whose segment is in
+    ``main_frame`` (an unanchored segment's poses are in another frame) are
+    matched with ``target``; every fit with ``S > 0`` gives ``(S, keyframe,
+    global pose of target, relative pose, match)``, sorted by decreasing ``S``
+    (the earlier keyframe first on equal ``S``).
+    """
+    placed = []
+    for m in range(target if before is None else before):
+        if int(seg[m]) not in main_frame:
+            continue
+        res = match(extraction.images[m], extraction.images[target], camera, params,
+                    features_a=f(m), features_b=f(target))
+        if res.relative_pose is not None and res.similarity > 0:
+            rel = np.asarray(res.relative_pose, np.float64)
+            placed.append((float(res.similarity), m, compose(poses[m], rel), rel, res))
+    placed.sort(key=lambda item: -item[0])
+    return placed
+
+
 def _confirm_anchor(extraction, camera, params, f, n, anchor_pose, by_dst, poses, seg,
                     main_frame, confirm_m, confirm_deg) -> str | None:
     """None when the segment's second keyframe confirms the anchor, else why not."""
     if n + 1 >= len(seg) or seg[n + 1] != seg[n] or (n + 1) not in by_dst:
         return "cannot be confirmed: the segment has a single keyframe"
     expected = compose(anchor_pose, by_dst[n + 1].relative_pose)
-    best = None
-    for m in range(n):
-        if int(seg[m]) not in main_frame:
-            continue
-        res = match(extraction.images[m], extraction.images[n + 1], camera, params,
-                    features_a=f(m), features_b=f(n + 1))
-        if res.relative_pose is not None and res.similarity > 0 and (
-                best is None or res.similarity > best[0]):
-            best = (float(res.similarity), m, compose(poses[m], np.asarray(res.relative_pose)))
+    placed = _placements(extraction, camera, params, f, n + 1, poses, seg, main_frame, before=n)
+    best = placed[0] if placed else None
     if best is None:
         return "not confirmed: the segment's second keyframe matches no earlier keyframe"
     d = math.hypot(*(best[2][:2] - expected[:2]))
