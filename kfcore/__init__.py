@@ -24,7 +24,7 @@ from kfcore.version import __version__
 from kfcore.parameters import Parameters, field_rule
 from kfcore.yaml_files import YamlFileError, read_yaml
 from kfcore.camera import (
-    Camera, compose, motion_from_relative_pose, relative, relative_pose_from_motion,
+    CAMERA_FIELDS, OPTICS_FIELDS, Camera, compose, motion_from_relative_pose, relative, relative_pose_from_motion,
     rotation, wrap_angle,
 )
 from kfcore.matching import (
@@ -49,7 +49,7 @@ __all__ = [
     "__version__", "Parameters", "field_rule", "read_yaml", "YamlFileError",
     # camera conventions
     "Camera", "compose", "motion_from_relative_pose", "relative", "relative_pose_from_motion",
-    "rotation", "wrap_angle",
+    "rotation", "wrap_angle", "CAMERA_FIELDS", "OPTICS_FIELDS",
     # matching
     "MatchParams", "Features", "FeatureMatches", "compute_features", "match_features",
     "CeilingPoints", "find_ceiling_points", "RigidFit", "fit_rigid", "fit_rigid_robust",

@@ -43,7 +43,8 @@ Global poses (eq. 24)
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
+import functools
 import math
 import os
 from pathlib import Path
@@ -56,6 +57,8 @@ from kfcore.yaml_files import read_yaml
 __all__ = [
     "Camera",
     "CAMERA_FIELDS",
+    "OPTICS_FIELDS",
+    "MAX_TILT_DEG",
     "MAX_IMAGE_SIDE",
     "MAX_CEILING_HEIGHT",
     "rotation",
@@ -64,11 +67,18 @@ __all__ = [
     "relative",
     "relative_pose_from_motion",
     "motion_from_relative_pose",
+    "tilt_matrix",
 ]
 
 
 #: The fields of a camera description, in the order :meth:`Camera.to_dict` writes them.
 CAMERA_FIELDS = ("fx", "fy", "cx", "cy", "width", "height", "ceiling_height")
+#: The optional fields of a camera: OpenCV's lens distortion (``k1, k2, p1, p2, k3``) and the
+#: tilt of the mount (degrees), all 0 for the ideal level camera; :meth:`Camera.to_dict` writes
+#: the ones that are not 0.
+OPTICS_FIELDS = ("k1", "k2", "p1", "p2", "k3", "tilt_deg", "tilt_azimuth_deg")
+#: Largest tilt of the optical axis from vertical that is modelled, degrees.
+MAX_TILT_DEG = 10.0
 #: Largest width or height of a camera's frames, pixels.
 MAX_IMAGE_SIDE = 32768
 #: Highest ceiling above a camera, metres.
@@ -158,6 +168,21 @@ class Camera:
         Image size in pixels.
     ceiling_height : float
         ``T_z`` of the paper: height of the ceiling above the camera, metres.
+    k1, k2, p1, p2, k3 : float, optional
+        Lens distortion, OpenCV's model, on normalized coordinates
+        ``(x, y) = ((u - cx) / fx, (v - cy) / fy)`` of the ideal ray:
+        ``x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2)``,
+        ``y_d = y (1 + k1 r^2 + k2 r^4 + k3 r^6) + p1 (r^2 + 2 y^2) + 2 p2 x y``.
+        All 0 (the default): no distortion.
+    tilt_deg, tilt_azimuth_deg : float, optional
+        Tilt of the mount: the optical axis leans ``tilt_deg`` (0 .. :data:`MAX_TILT_DEG`)
+        from vertical towards body azimuth ``tilt_azimuth_deg`` (0 = forward, 90 = left),
+        as in a simulator scene (:meth:`tilt_rotation`). 0: a level camera.
+
+    The frames of a camera with distortion or tilt are made those of :meth:`level` (same
+    ``fx .. ceiling_height``, no distortion, no tilt) by one remap before anything else
+    (:class:`kfcore.matching.rectify.Rectifier`); the matching reads only the first seven
+    fields.
 
     Raises
     ------
@@ -168,7 +193,10 @@ class Camera:
         :data:`MAX_IMAGE_SIDE`; a ceiling over :data:`MAX_CEILING_HEIGHT`
         metres; a principal point outside the image; ``fx / ceiling_height``
         (``fy / ceiling_height``), the pixels of one ceiling metre, under one
-        pixel or over the image width (height).
+        pixel or over the image width (height); a tilt outside 0 .. :data:`MAX_TILT_DEG`
+        degrees; distortion or tilt that cannot be a real camera: the image folds over
+        (the distortion stops growing with the radius before the image corners, or a
+        corner of the level image falls behind the tilted camera).
     """
 
     fx: float
@@ -178,6 +206,13 @@ class Camera:
     width: int
     height: int
     ceiling_height: float
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+    k3: float = 0.0
+    tilt_deg: float = 0.0
+    tilt_azimuth_deg: float = 0.0
 
     def __post_init__(self):
         # one line per refusal, naming the field first (Camera.from_yaml puts the file's line
@@ -217,6 +252,15 @@ class Camera:
                 raise ValueError(f"Camera.{name} / ceiling_height is {per_metre:.4g} pixels per "
                                  f"ceiling metre, {what}: {name} (pixels) or ceiling_height "
                                  "(metres) is wrong")
+        for name in OPTICS_FIELDS:
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(value)):
+                raise ValueError(f"Camera.{name} must be a finite number, got {value!r}")
+        if not 0.0 <= self.tilt_deg <= MAX_TILT_DEG:
+            raise ValueError(f"Camera.tilt_deg is {self.tilt_deg:g} deg; a tilt from 0 to "
+                             f"{MAX_TILT_DEG:g} deg is modelled (the azimuth, tilt_azimuth_deg, "
+                             "gives its direction)")
+        _check_optics(self)
 
     # -- construction -----------------------------------------------------
     @classmethod
@@ -239,6 +283,7 @@ class Camera:
         missing = [k for k in CAMERA_FIELDS if k not in data]
         if missing:
             raise ValueError(f"camera description is missing {', '.join(missing)}")
+        # a stored optics field of None (an old store never has one) is the default
         return cls(**_field_values(data, "Camera."))
 
     @classmethod
@@ -251,7 +296,9 @@ class Camera:
             A YAML file with ``fx, fy, cx, cy`` (pixels), ``width, height``
             (pixels, whole numbers) and ``ceiling_height`` (metres above the
             camera), at the top level or under ``camera:`` (so a simulator
-            ``scene.yaml`` is a camera file too). Other keys are ignored.
+            ``scene.yaml`` is a camera file too); optionally the lens distortion
+            ``k1, k2, p1, p2, k3`` and the tilt ``tilt_deg, tilt_azimuth_deg``
+            (:data:`OPTICS_FIELDS`). Other keys are ignored.
         overrides : mapping, optional
             Field values that replace the file's or supply the ones it lacks
             (command-line flags such as ``--ceiling-height``).
@@ -289,6 +336,7 @@ class Camera:
             raise ValueError(f"{path}: the camera is missing {', '.join(missing)}{hint}")
 
         def where(name: str) -> str:
+            name = name.rstrip(":")
             line = None if name in overrides else lines.get(block + (name,))
             return f"{path}:{line}: " if line is not None else f"{path}: "
 
@@ -303,7 +351,70 @@ class Camera:
             raise ValueError(f"{where(message.split(' ', 1)[0])}{message}") from None
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The fields as a dict: the seven of :data:`CAMERA_FIELDS`, the optics that are not 0."""
+        return {k: v for k, v in asdict(self).items() if k in CAMERA_FIELDS or v != 0}
+
+    def write_yaml(self, path, *, comment: str = "") -> Path:
+        """Write the camera file :meth:`from_yaml` reads (atomically: a temporary file renamed).
+
+        ``comment`` (lines of text) goes on top as ``#`` comments. The optics are
+        written when not 0. Returns the path.
+        """
+        path = Path(os.fspath(path))
+        lines = [f"# {line}".rstrip() for line in comment.splitlines()]
+        for key, value in self.to_dict().items():
+            lines.append(f"{key}: {value if isinstance(value, int) else repr(float(value))}")
+        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+        try:
+            tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+        return path
+
+    # -- optics (distortion, tilt) ----------------------------------------------
+    @property
+    def has_distortion(self) -> bool:
+        return any(getattr(self, k) != 0 for k in ("k1", "k2", "p1", "p2", "k3"))
+
+    @property
+    def is_tilted(self) -> bool:
+        return self.tilt_deg != 0
+
+    @property
+    def is_level(self) -> bool:
+        """No distortion and no tilt: frames need no rectification."""
+        return not (self.has_distortion or self.is_tilted)
+
+    def level(self) -> "Camera":
+        """The camera of the rectified frames: the same ``fx .. ceiling_height``, no optics."""
+        return Camera(**{k: getattr(self, k) for k in CAMERA_FIELDS})
+
+    def optics(self) -> dict:
+        """The :data:`OPTICS_FIELDS` with their values (all of them, 0 included)."""
+        return {k: float(getattr(self, k)) for k in OPTICS_FIELDS}
+
+    @property
+    def intrinsic_matrix(self) -> np.ndarray:
+        """``K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]``."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def distortion_coefficients(self) -> np.ndarray:
+        """``(k1, k2, p1, p2, k3)``, OpenCV's order."""
+        return np.array([self.k1, self.k2, self.p1, self.p2, self.k3], dtype=float)
+
+    def tilt_rotation(self) -> np.ndarray:
+        """Rotation (3x3) of the camera's axes in the body frame: ``ray_body = R @ ray_camera``."""
+        return tilt_matrix(self.tilt_deg, self.tilt_azimuth_deg)
+
+    def distort_normalized(self, xy) -> np.ndarray:
+        """Ideal normalized coordinates ``(..., 2)`` to distorted ones (the model above)."""
+        return _distort(np.asarray(xy, dtype=float), self.distortion_coefficients)[0]
+
+    def undistort_normalized(self, xy_distorted) -> np.ndarray:
+        """Inverse of :meth:`distort_normalized` (Newton's method); NaN where it has no solution."""
+        return _undistort(np.asarray(xy_distorted, dtype=float), self.distortion_coefficients)
 
     def check_frame_size(self, width: int, height: int, *, name: str = "frame",
                          whose: str = "the camera") -> None:
@@ -393,6 +504,125 @@ class Camera:
         return np.hstack([A, t[:, None]])
 
 
+def tilt_matrix(tilt_deg: float, azimuth_deg: float) -> np.ndarray:
+    """Rotation (3x3, body from camera) of an optical axis leaning ``tilt_deg`` towards ``azimuth_deg``.
+
+    The axis of the rotation is horizontal, 90 degrees counter-clockwise of the
+    azimuth, so the camera's ``z`` axis moves towards body azimuth ``azimuth_deg``
+    (0 = forward, 90 = left). No rotation about the optical axis (no yaw).
+    """
+    t, a = math.radians(tilt_deg), math.radians(azimuth_deg)
+    k = np.array([-math.sin(a), math.cos(a), 0.0])
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(t) * kx + (1 - math.cos(t)) * kx @ kx
+
+
+def _distort(xy: np.ndarray, coeffs: np.ndarray, *, jacobian: bool = False):
+    """OpenCV's distortion of normalized points ``(..., 2)`` and, optionally, its Jacobian ``(..., 2, 2)``."""
+    k1, k2, p1, p2, k3 = (float(c) for c in coeffs)
+    x, y = xy[..., 0], xy[..., 1]
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    out = np.stack([xd, yd], axis=-1)
+    if not jacobian:
+        return out, None
+    slope = 2 * k1 + r2 * (4 * k2 + 6 * k3 * r2)       # d radial / d(x or y) = slope * (x or y)
+    j = np.empty(xy.shape + (2,))
+    j[..., 0, 0] = radial + slope * x * x + 2 * p1 * y + 6 * p2 * x
+    j[..., 0, 1] = slope * x * y + 2 * p1 * x + 2 * p2 * y
+    j[..., 1, 0] = slope * x * y + 2 * p1 * x + 2 * p2 * y
+    j[..., 1, 1] = radial + slope * y * y + 6 * p1 * y + 2 * p2 * x
+    return out, j
+
+
+def _undistort(xy_d: np.ndarray, coeffs: np.ndarray, *, iterations: int = 30) -> np.ndarray:
+    """Newton's method for :func:`_distort` ``= xy_d``, from ``xy_d``; NaN where it did not converge."""
+    xy = xy_d.copy()
+    for _ in range(iterations):
+        f, j = _distort(xy, coeffs, jacobian=True)
+        r = f - xy_d
+        if not np.any(np.abs(r) > 1e-13):            # converged everywhere (NaN carries on)
+            break
+        det = j[..., 0, 0] * j[..., 1, 1] - j[..., 0, 1] * j[..., 1, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dx = (j[..., 1, 1] * r[..., 0] - j[..., 0, 1] * r[..., 1]) / det
+            dy = (j[..., 0, 0] * r[..., 1] - j[..., 1, 0] * r[..., 0]) / det
+        step = np.stack([dx, dy], axis=-1)
+        # damped where a full step would jump far (outside the model's monotone range)
+        size = np.linalg.norm(step, axis=-1, keepdims=True)
+        limit = 0.25 * (1.0 + np.linalg.norm(xy, axis=-1, keepdims=True))
+        xy = xy - np.where(size > limit, step * limit / np.maximum(size, 1e-300), step)
+    f, j = _distort(xy, coeffs, jacobian=True)
+    det = j[..., 0, 0] * j[..., 1, 1] - j[..., 0, 1] * j[..., 1, 0]
+    bad = ~(np.linalg.norm(f - xy_d, axis=-1) < 1e-9) | ~(det > 0)
+    xy[bad] = np.nan
+    return xy
+
+
+def _image_border_pixels(cam: "Camera", n: int = 16) -> np.ndarray:
+    """Pixels ``(4n, 2)`` around the outer edge of the image (pixel edges, -0.5 .. size - 0.5)."""
+    w, h = cam.width - 0.5, cam.height - 0.5
+    t = np.linspace(0.0, 1.0, n, endpoint=False)
+    top = np.column_stack([-0.5 + t * (w + 0.5), np.full(n, -0.5)])
+    right = np.column_stack([np.full(n, w), -0.5 + t * (h + 0.5)])
+    bottom = np.column_stack([w - t * (w + 0.5), np.full(n, h)])
+    left = np.column_stack([np.full(n, -0.5), h - t * (h + 0.5)])
+    return np.concatenate([top, right, bottom, left])
+
+
+def _check_optics(cam: "Camera") -> None:
+    """Refuse distortion or tilt under which the image folds over (one line, the field first)."""
+    if cam.is_level:
+        return
+    _check_optics_of(tuple(getattr(cam, f.name) for f in fields(cam)))
+
+
+@functools.lru_cache(maxsize=64)
+def _check_optics_of(values: tuple) -> None:
+    """:func:`_check_optics` of a camera's field values (cached: cameras are made often)."""
+    cam = object.__new__(Camera)                      # the values were validated one by one
+    for f, value in zip(fields(Camera), values):
+        object.__setattr__(cam, f.name, value)
+    border = _image_border_pixels(cam)
+    norm = (border - cam.principal_point) / np.array([cam.fx, cam.fy])
+    # the level image's border as rays of the tilted camera (what the rectifying remap samples)
+    rays = np.column_stack([norm, np.ones(len(norm))]) @ cam.tilt_rotation()   # R^T @ ray
+    if cam.is_tilted:
+        if not np.all(rays[:, 2] > 1e-6):
+            raise ValueError(f"Camera.tilt_deg {cam.tilt_deg:g} folds the image over: the level "
+                             "view's corners fall behind the tilted camera")
+        quad = rays[::len(border) // 4, :2] / rays[::len(border) // 4, 2:]
+        edges = np.roll(quad, -1, axis=0) - quad
+        turns = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+        if not (np.all(turns > 0) or np.all(turns < 0)):
+            raise ValueError(f"Camera.tilt_deg {cam.tilt_deg:g} folds the image over: the level "
+                             "view's corners are not a convex quad in the tilted image")
+    if not cam.has_distortion:
+        return
+    first = next(k for k in ("k1", "k2", "p1", "p2", "k3") if getattr(cam, k) != 0)
+    coeffs = cam.distortion_coefficients
+    words = ", ".join(f"{k} {getattr(cam, k):g}" for k in ("k1", "k2", "p1", "p2", "k3")
+                      if getattr(cam, k) != 0)
+    ideal_border = _undistort(norm, coeffs)            # the rays of the recorded image's border
+    if not np.all(np.isfinite(ideal_border)):
+        raise ValueError(f"Camera.{first}: the distortion ({words}) folds the image over: it "
+                         "stops growing before the image border, so no ray reaches the image "
+                         "corners (no real lens has these coefficients for this image)")
+    sampled = rays[:, :2] / rays[:, 2:]
+    reach = max(float(np.abs(ideal_border).max()), float(np.abs(sampled).max()))
+    g = np.linspace(-reach, reach, 61)
+    grid = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    _, j = _distort(grid, coeffs, jacobian=True)
+    det = j[:, 0, 0] * j[:, 1, 1] - j[:, 0, 1] * j[:, 1, 0]
+    if not np.all(det > 0):
+        worst = grid[int(np.argmin(det))]
+        raise ValueError(f"Camera.{first}: the distortion ({words}) folds the image over at "
+                         f"normalized radius {float(np.hypot(*worst)):.3g}, within the image "
+                         "(no real lens has these coefficients for this image)")
+
+
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -418,9 +648,15 @@ def _number(value) -> float | None:
 
 
 def _field_values(data: Mapping, prefix: str) -> dict:
-    """The seven camera fields of ``data`` as numbers (``prefix`` starts each message)."""
+    """The camera fields of ``data`` as numbers (``prefix`` starts each message).
+
+    The seven of :data:`CAMERA_FIELDS` must be there; the :data:`OPTICS_FIELDS` are read
+    when present (``None`` is the default, 0).
+    """
     values = {}
-    for name in CAMERA_FIELDS:
+    for name in CAMERA_FIELDS + OPTICS_FIELDS:
+        if name in OPTICS_FIELDS and data.get(name) is None:
+            continue
         value = _number(data[name])
         if value is None:
             raise ValueError(f"{prefix}{name} must be a number, got {data[name]!r}")

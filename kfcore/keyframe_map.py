@@ -10,7 +10,12 @@ writes it to a zarr 3 store and reads it back.
 Contract checked by :meth:`KeyframeMap.validate`
 --------------------------------------------------
 - ``images`` is ``(K, H, W)`` uint8 with ``(H, W) == (camera.height, camera.width)``.
-- ``frame_indices`` is ``(K,)`` int64, non-negative and strictly increasing.
+- ``frame_indices`` is ``(K,)`` int64, non-negative and strictly increasing
+  within each session (a merged map's sessions each keep their own video's
+  frame indices).
+- ``sessions`` (when not ``None``) is ``(K,)`` int32, starting at 0 and never
+  decreasing (a session left out of a merge leaves its number unused);
+  ``session_info`` (when not empty) has one JSON record per session number.
 - ``poses`` is ``(K, 3)`` float64, finite.
 - ``segments`` is ``(K,)`` int32, starting at 0 and growing by 0 or 1 from one
   keyframe to the next.
@@ -292,6 +297,13 @@ class KeyframeMap:
         pose graph, relative to the first keyframe of its segment's anchor
         (:mod:`kfcore.mapping.pose_graph`); ``None``: not known (maps made
         before it was computed).
+    sessions : numpy.ndarray, shape (K,), int32, or None
+        Session of each keyframe: the index of the source map (robot, day) it
+        came from in a merged map (:mod:`kfcore.mapping.merge`); ``None``: one
+        session (every keyframe in session 0).
+    session_info : list of dict
+        One plain-JSON record per session (source map, its provenance, how it
+        was placed); empty for a map of one video.
     """
 
     camera: Camera
@@ -304,6 +316,8 @@ class KeyframeMap:
     params: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
     covariances: np.ndarray | None = None
+    sessions: np.ndarray | None = None
+    session_info: list = field(default_factory=list)
 
     def __post_init__(self):
         self.images = np.asarray(self.images)
@@ -320,10 +334,28 @@ class KeyframeMap:
         self.windows = list(self.windows)
         if self.covariances is not None:
             self.covariances = np.asarray(self.covariances, dtype=np.float64)
+        if self.sessions is not None:
+            self.sessions = np.asarray(self.sessions)
+            if self.sessions.dtype.kind in "iu":
+                self.sessions = self.sessions.astype(np.int32, copy=False)
+        self.session_info = list(self.session_info)
 
     # -- convenience ------------------------------------------------------------
     def __len__(self) -> int:
         return int(self.images.shape[0]) if self.images.ndim else 0
+
+    @property
+    def session_of_keyframe(self) -> np.ndarray:
+        """``(K,)`` int32: the session of each keyframe (all 0 for a map of one video)."""
+        if self.sessions is None:
+            return np.zeros(len(self), np.int32)
+        return self.sessions
+
+    @property
+    def n_sessions(self) -> int:
+        """Number of sessions (source maps) in the map; 1 for a map of one video."""
+        used = int(self.session_of_keyframe.max()) + 1 if len(self) else 1
+        return max(used, len(self.session_info))
 
     @property
     def n_segments(self) -> int:
@@ -371,10 +403,29 @@ class KeyframeMap:
         if (fi < 0).any():
             raise ValueError(f"frame_indices must be non-negative, keyframe {int(np.argmax(fi < 0))} "
                              f"has {int(fi[fi < 0][0])}")
-        if k > 1 and (np.diff(fi) <= 0).any():
-            bad = int(np.argmax(np.diff(fi) <= 0)) + 1
+        ses = self.sessions
+        if ses is not None:
+            if ses.shape != (k,) or ses.dtype.kind not in "iu":
+                raise ValueError(f"sessions must be ({k},) integers, got shape {ses.shape} "
+                                 f"{ses.dtype}")
+            if int(ses[0]) != 0:
+                raise ValueError(f"sessions must start at 0, got {int(ses[0])}")
+            if k > 1 and (np.diff(ses) < 0).any():
+                bad = int(np.argmax(np.diff(ses) < 0)) + 1
+                raise ValueError(f"sessions must not decrease: keyframe {bad} has "
+                                 f"session {int(ses[bad])} after {int(ses[bad - 1])}")
+        new_session = np.zeros(max(k - 1, 0), bool) if ses is None else np.diff(ses) != 0
+        if k > 1 and ((np.diff(fi) <= 0) & ~new_session).any():
+            bad = int(np.argmax((np.diff(fi) <= 0) & ~new_session)) + 1
             raise ValueError(f"frame_indices must be strictly increasing: keyframe {bad} has frame "
                              f"{int(fi[bad])} after {int(fi[bad - 1])}")
+        if self.session_info:
+            n_ses = 1 if ses is None else int(ses.max()) + 1
+            if len(self.session_info) < n_ses:
+                raise ValueError(f"session_info has {len(self.session_info)} records for "
+                                 f"{n_ses} session(s)")
+            for j, record in enumerate(self.session_info):
+                _check_json(record, f"session_info[{j}]")
         p = self.poses
         if p.shape != (k, 3) or p.dtype.kind != "f":
             raise ValueError(f"poses must be ({k}, 3) floats, got shape {p.shape} {p.dtype}")

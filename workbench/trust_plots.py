@@ -12,8 +12,16 @@ Over the keyframe poses of :func:`workbench.plots.map_plot`:
   covariance), magnified by a stated factor when too small to see (the title,
   the legend label and the map view's note say by how much; shapes and relative sizes
   stay true);
-* segments not anchored to the map: their own colour (reddish purple, hollow)
-  and their own legend entry.
+* segments not anchored to the map are NOT drawn over the map's frame (their
+  poses are in frames of their own, so they would land at meaningless places):
+  the title says how many keyframes were left out, and :func:`segment_panels`
+  draws each such segment in a panel of its own (its own colour, reddish purple,
+  hollow).
+
+A merged map's sessions (given as ``sessions``, the rows of
+:func:`workbench.state.session_rows`) are drawn by
+:func:`workbench.session_plots.session_layers`: keyframes coloured by session,
+the cross-map links that placed each one.
 """
 
 from __future__ import annotations
@@ -22,9 +30,11 @@ import holoviews as hv
 import numpy as np
 
 from workbench.plots import _map_opts, _pose_layers, empty_plot
+from workbench.session_plots import cross_link_pairs, session_layers
 from workbench.state.map_health import ANCHOR, CHAIN, CLOSURE, MapTrust, ellipse_scale
 
-__all__ = ["TRUST_COLORS", "trust_map_plot", "ellipse_paths"]
+__all__ = ["TRUST_COLORS", "trust_map_plot", "ellipse_paths", "segment_panels",
+           "main_frame_keyframes"]
 
 #: Colours of the map-trust layers.
 TRUST_COLORS = {"chain": "#ff7f0e", "anchor": "#56B4E9", "closure": "#009E73",
@@ -70,9 +80,48 @@ def _link_segments(poses, links, label, color, dash):
                                          tools=["hover"])
 
 
+def main_frame_keyframes(trust: MapTrust, segments, n_keyframes: int) -> np.ndarray:
+    """Boolean mask of the keyframes whose poses are in the map's frame (not in a segment
+    that ``trust`` lists as unanchored)."""
+    seg = np.zeros(int(n_keyframes), int) if segments is None else np.asarray(segments, int)
+    return ~np.isin(seg, sorted(trust.unanchored))
+
+
+def segment_panels(poses, trust: MapTrust, segments, *, width: int = 320,
+                   arrow_m: float = 0.5) -> list:
+    """One small figure per unanchored segment, its keyframes in their own frame.
+
+    Each panel draws the segment's keyframes (the map's indices in the hover)
+    with their verified chain links, titled ``segment N: NOT anchored (own
+    frame)``; empty when every segment is anchored.
+    """
+    p = np.asarray(poses, dtype=float).reshape(-1, 3)
+    seg = np.zeros(len(p), int) if segments is None else np.asarray(segments, int)
+    panels = []
+    for s_id in sorted(int(v) for v in np.unique(seg) if int(v) in trust.unanchored):
+        idx = np.flatnonzero(seg == s_id)
+        color = TRUST_COLORS["unanchored"]
+        label = f"segment {s_id}: NOT anchored"
+        chain = [ln for ln in trust.select(CHAIN, True) if seg[ln.src] == s_id == seg[ln.dst]]
+        layers = [_link_segments(p, chain, f"chain links ({len(chain)})",
+                                 TRUST_COLORS["chain"], "solid")]
+        pose_layers = _pose_layers(p[idx], arrow_m=arrow_m, color=color, label=label)
+        pose_layers[1] = pose_layers[1].clone(data=(p[idx, 0], p[idx, 1], idx)).opts(
+            fill_alpha=0.0, line_color=color, line_width=2.5, size=9)
+        layers += pose_layers
+        layers.append(hv.Labels((p[idx, 0], p[idx, 1], [str(i) for i in idx]),
+                                kdims=["x", "y"], vdims=["k"]).opts(
+            text_font_size="7pt", yoffset=0.18, text_color="#222222"))
+        panels.append(_map_opts(hv.Overlay(layers),
+                                title=f"segment {s_id}: NOT anchored (own frame), "
+                                      f"{len(idx)} keyframes",
+                                width=width, poses=p[idx]))
+    return panels
+
+
 def trust_map_plot(poses, trust: MapTrust, *, segments=None, mosaic=None, mosaic_bounds=None,
                    selected=None, title: str = "keyframe map", width: int = 640,
-                   arrow_m: float = 0.5, labels: bool = True):
+                   arrow_m: float = 0.5, labels: bool = True, sessions=None, links=None):
     """Keyframe poses over the mosaic with the map's trust drawn (see the module).
 
     Parameters
@@ -83,10 +132,28 @@ def trust_map_plot(poses, trust: MapTrust, *, segments=None, mosaic=None, mosaic
     segments : ndarray, (K,), optional
     mosaic, mosaic_bounds, selected, title, width, arrow_m, labels
         As in :func:`workbench.plots.map_plot`.
+    sessions : list of workbench.state.SessionRow, optional
+        A merged map's sessions: keyframes coloured by session (not by
+        segment) and the cross-map links drawn by session
+        (:mod:`workbench.session_plots`).
+    links : sequence of MapLink, optional
+        The map's links (what the rows index into; needed with ``sessions``).
+
+    Only the keyframes in the map's frame are drawn (with the links between
+    them); the keyframes of unanchored segments are left out, and the title
+    says so (:func:`segment_panels` draws them).
     """
     p = np.asarray(poses, dtype=float).reshape(-1, 3)
     if not len(p):
         return empty_plot("the map has no keyframes", width=width)
+    seg = np.zeros(len(p), int) if segments is None else np.asarray(segments, int)
+    main = main_frame_keyframes(trust, seg, len(p))
+    if not main.all():
+        left = sorted(int(v) for v in np.unique(seg[~main]))
+        title = (f"{title}; NOT drawn: {int((~main).sum())} keyframes of unanchored "
+                 f"segment(s) {', '.join(map(str, left))} (frames of their own)")
+    by_session = bool(sessions) and links is not None
+    cross = cross_link_pairs(sessions, links) if by_session else set()
     layers = []
     if mosaic is not None and mosaic_bounds is not None:
         layers.append(hv.Image(np.asarray(mosaic, np.uint8),
@@ -99,42 +166,44 @@ def trust_map_plot(poses, trust: MapTrust, *, segments=None, mosaic=None, mosaic
             ((CLOSURE,), True, "loop closures (accepted)", TRUST_COLORS["closure"], "solid"),
             ((CHAIN, ANCHOR), False, "links rejected", TRUST_COLORS["rejected"], "dashed"),
             ((CLOSURE,), False, "closures rejected", TRUST_COLORS["rejected"], "dashed")):
-        sel = [ln for kind in kinds for ln in trust.select(kind, verified)]
+        sel = [ln for kind in kinds for ln in trust.select(kind, verified)
+               if 0 <= ln.src < len(p) and 0 <= ln.dst < len(p) and main[ln.src] and main[ln.dst]
+               and (ln.src, ln.dst) not in cross]
         if sel or (kinds == (CHAIN,) and verified):
             layers.append(_link_segments(p, sel, f"{label} ({len(sel)})", color, dash))
     scale = 1.0
     if trust.covariances is not None:
         scale = ellipse_scale(trust.covariances)
-        paths = ellipse_paths(p, trust.covariances, scale=scale)
+        cov = np.asarray(trust.covariances, float).reshape(-1, 3, 3)[:len(p)]
+        keep = main[:len(cov)]
+        paths = ellipse_paths(p[:len(cov)][keep], cov[keep], scale=scale)
         if paths:
             what = "2-sigma ellipses" + ("" if scale == 1 else f" (drawn x{scale:g})")
             layers.append(hv.Path(paths, kdims=["x", "y"], label=what).opts(
                 color=TRUST_COLORS["ellipse"], line_width=1.2))
-    seg = np.zeros(len(p), int) if segments is None else np.asarray(segments, int)
+    drawn_segments = np.unique(seg[main])
     several = len(np.unique(seg)) > 1
-    for s_id in np.unique(seg):
+    if by_session:
+        layers += session_layers(p, sessions, links, shown=main, arrow_m=arrow_m)
+    for s_id in [] if by_session else drawn_segments:
         sel = seg == s_id
         idx = np.flatnonzero(sel)
-        if int(s_id) in trust.unanchored:
-            lab, color = f"segment {s_id}: NOT anchored", TRUST_COLORS["unanchored"]
-        else:
-            lab = f"segment {s_id}" if several else "keyframes"
-            color = _SEGMENT_PALETTE[int(s_id) % len(_SEGMENT_PALETTE)]
+        lab = f"segment {s_id}" if several else "keyframes"
+        color = _SEGMENT_PALETTE[int(s_id) % len(_SEGMENT_PALETTE)]
         pose_layers = _pose_layers(p[sel], arrow_m=arrow_m, color=color, label=lab)
         # the hover names the map's keyframe index, not the position within the segment
         pose_layers[1] = pose_layers[1].clone(data=(p[sel, 0], p[sel, 1], idx))
-        if int(s_id) in trust.unanchored:
-            pose_layers[1] = pose_layers[1].opts(fill_alpha=0.0, line_color=color, line_width=2.5,
-                                                 size=9)
         layers += pose_layers
-    if selected is not None and 0 <= int(selected) < len(p):
+    if selected is not None and 0 <= int(selected) < len(p) and main[int(selected)]:
         k = int(selected)
         layers.append(hv.Points(([p[k, 0]], [p[k, 1]]), label=f"selected: keyframe {k}").opts(
             fill_alpha=0, line_color="#d62728", size=20, line_width=3))
-    if labels and len(p) <= 120:
-        layers.append(hv.Labels((p[:, 0], p[:, 1], [str(i) for i in range(len(p))]),
+    shown = np.flatnonzero(main)
+    if labels and len(shown) <= 120:
+        layers.append(hv.Labels((p[shown, 0], p[shown, 1], [str(i) for i in shown]),
                                 kdims=["x", "y"], vdims=["k"]).opts(
             text_font_size="7pt", yoffset=0.18, text_color="#222222"))
     if scale != 1:
         title = f"{title}; ellipses x{scale:g}"
-    return _map_opts(hv.Overlay(layers), title=title, width=width, poses=p, bounds=mosaic_bounds)
+    return _map_opts(hv.Overlay(layers), title=title, width=width, poses=p[main],
+                     bounds=mosaic_bounds)

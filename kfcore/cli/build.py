@@ -22,17 +22,21 @@ import sys
 
 import numpy as np
 
-from kfcore import Camera
+from kfcore import CAMERA_FIELDS, Camera
 from kfcore.cli import UserError, arguments
-from kfcore.io import Input, open_input, save_map
+from kfcore.cli._scheduler import add_scheduler_argument, open_executor
+from kfcore.cli._sessions import (EXIT_NOTHING_PLACED, append_session, existing_map_store,
+                                 load_append_target)
+from kfcore.io import Input, open_input, rectified_frames, save_map
 from kfcore.mapping import build_map, map_health, read_odometry
 from kfcore.matching import MatchParams, check_frame_matches_camera
 
 __all__ = ["register", "run", "add_camera_arguments", "camera_flags", "open_command_input", "parse_pose",
            "first_pose_of_frames_table", "match_params_from_args"]
 
-#: The camera flags (``--fx`` ... ``--ceiling-height``): the fields of a camera.
-CAMERA_FLAGS = tuple(field.name for field in dataclasses.fields(Camera))
+#: The camera flags (``--fx`` ... ``--ceiling-height``): the seven fields every camera has
+#: (distortion and tilt come from a camera file).
+CAMERA_FLAGS = CAMERA_FIELDS
 
 
 def add_camera_arguments(parser: argparse.ArgumentParser) -> None:
@@ -127,7 +131,8 @@ def open_command_input(args, *, camera_required: bool = True) -> Input:
                 check_frame_matches_camera(first, camera, name=f"frame 0 of {found.frames_path}")
             except ValueError as exc:
                 raise UserError(f"{exc}; camera from {where}") from None
-            found = dataclasses.replace(found, camera=camera, camera_source=where)
+            found = dataclasses.replace(found, camera=camera, camera_source=where,
+                                        frames=rectified_frames(found.frames, camera))
     if camera_required and found.camera is None:
         raise UserError("no camera: give --camera camera.yaml (fx, fy, cx, cy, width, height, "
                         "ceiling_height), put a camera.yaml beside the frames, or use the flags "
@@ -158,12 +163,15 @@ def first_pose_of_frames_table(table) -> np.ndarray | None:
 
 
 def match_params_from_args(args) -> MatchParams:
-    """The :class:`kfcore.matching.MatchParams` of ``--features`` and ``--n-features``."""
+    """The :class:`kfcore.matching.MatchParams` of ``--features``, ``--n-features`` and
+    ``--working-width`` (as ``kf pairs`` has it; ``none`` = full resolution)."""
     changes = {}
     if getattr(args, "features", None) is not None:
         changes["feature_type"] = args.features
     if getattr(args, "n_features", None) is not None:
         changes["n_features"] = args.n_features
+    if hasattr(args, "working_width"):
+        changes["working_width"] = args.working_width
     return MatchParams(**changes)
 
 
@@ -175,8 +183,13 @@ def register(subparsers) -> None:
                     "composition, and an atomic write of the zarr map store.")
     p.add_argument("input", metavar="VIDEO_OR_DIR",
                    help="video file, image folder, or a `kf simulate` output folder")
-    p.add_argument("--out", required=True, metavar="MAP.zarr", type=arguments.map_store_output,
-                   help="map store to write (a map store there is replaced)")
+    p.add_argument("--out", metavar="MAP.zarr", type=arguments.map_store_output,
+                   help="map store to write (a map store there is replaced); required unless "
+                        "--append")
+    p.add_argument("--append", metavar="M.zarr", type=existing_map_store,
+                   help="add the video as a new session of this map (kf merge's placement; "
+                        "--origin is ignored): M.zarr is replaced by the merged map, or --out "
+                        "is written; nothing is written when the session cannot be placed")
     add_camera_arguments(p)
     p.add_argument("--window", type=arguments.positive_int, default=50,
                    help="W: frames compared with each keyframe")
@@ -184,6 +197,7 @@ def register(subparsers) -> None:
                    help="next keyframe: last S >= ratio*S_max, in (0, 1]")
     p.add_argument("--workers", type=arguments.workers, default=1,
                    help="processes for the similarities")
+    add_scheduler_argument(p)
     p.add_argument("--origin", metavar="X,Y,HEADING", type=arguments.pose,
                    help="pose of the first keyframe (default: the first pose of a simulator "
                         "frames.csv beside the frames, else 0,0,0)")
@@ -195,19 +209,27 @@ def register(subparsers) -> None:
     p.add_argument("--n-features", dest="n_features",
                    type=arguments.from_rule(MatchParams, "n_features"),
                    help=f"keypoints per frame (default {MatchParams().n_features})")
+    p.add_argument("--working-width", metavar="W", default=MatchParams().working_width,
+                   type=arguments.from_rule(MatchParams, "working_width"),
+                   help=f"downsample wider frames to this width (default "
+                        f"{MatchParams().working_width}; 'none' = full), as kf pairs")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
 
 def _command_line(args) -> str:
     """The ``kf build`` call, rebuilt from the parsed arguments (for the provenance)."""
-    parts = ["kf", "build", str(args.input), "--out", str(args.out), "--window",
+    parts = ["kf", "build", str(args.input), "--window",
              str(args.window), "--ratio", str(args.ratio), "--workers", str(args.workers)]
-    for flag, value in (("--camera", args.camera), ("--origin", args.origin),
+    for flag, value in (("--out", args.out), ("--append", args.append),
+                        ("--camera", args.camera), ("--origin", args.origin),
                         ("--odometry", args.odometry),
                         ("--features", args.features), ("--n-features", args.n_features)):
         if value is not None:
             parts += [flag, str(value)]
+    if args.working_width != MatchParams().working_width:
+        parts += ["--working-width", "none" if args.working_width is None
+                  else str(args.working_width)]
     for k in CAMERA_FLAGS + ("fov",):
         v = getattr(args, k, None)
         if v is not None:
@@ -233,8 +255,11 @@ def _read_odometry(args, found):
 
 
 def run(args) -> int:
+    if args.out is None and args.append is None:
+        raise UserError("--out MAP.zarr is required (or --append M.zarr to add a session)")
     found = open_command_input(args)
     source, camera, where = found.frames, found.camera, found.camera_source
+    target = load_append_target(args.append, camera) if args.append else None
     first_pose = first_pose_of_frames_table(found.frames_table)
     if args.origin:
         origin, origin_from = parse_pose(args.origin), "--origin"
@@ -248,10 +273,16 @@ def run(args) -> int:
     print(f"kf build: {found.frames_path} ({len(source) if source.n_frames else '?'} frames), "
           f"camera from {where}, origin {origin.round(3).tolist()} ({origin_from})",
           file=sys.stderr)
-    kmap = build_map(source, camera, params, window=args.window, ratio=args.ratio,
-                     workers=args.workers, origin=origin, tqdm_bar=progress,
-                     source_path=found.frames_path, odometry=odometry,
-                     command=_command_line(args))
+    with open_executor(args) as executor:   # a scheduler is reached before anything is written
+        kmap = build_map(source, camera, params, window=args.window, ratio=args.ratio,
+                         workers=executor, origin=origin, tqdm_bar=progress,
+                         source_path=found.frames_path, odometry=odometry,
+                         command=_command_line(args))
+        if target is not None:
+            kmap = append_session(target, kmap, args, found.frames_path, executor)
+            if kmap is None:
+                return EXIT_NOTHING_PLACED
+    args.out = args.out or args.append
     save_map(kmap, args.out, overwrite=True, progress=progress)
     n = int(kmap.provenance.get("frames_read", 0))
     share = 100.0 * len(kmap) / n if n else float("nan")

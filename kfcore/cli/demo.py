@@ -28,16 +28,17 @@ import time
 import numpy as np
 
 from kfcore import sim
-from kfcore.cli import arguments, serve
+from kfcore.cli import UserError, arguments, serve
+from kfcore.cli._scheduler import add_scheduler_argument, open_executor
 from kfcore.cli.localize import add_localizer_arguments, localizer_settings
 from kfcore.cli.mosaic import write_mosaic_png
 from kfcore.evaluation import (MethodResult, comparison_text, evaluate, read_frames_csv, region_lookup,
                                write_report)
 from kfcore.io import Trajectory, open_input, read_tum, save_map
 from kfcore.mapping import (FeatureOnlyLocalizer, Localizer, build_map, every_k_map, frame_coverage,
-                            localize_frames, make_mosaic, shortlist_recall)
+                            localize_frames, make_mosaic, select_frames, shortlist_recall)
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "check_demo_runs", "DEMO_RUNS"]
 
 
 def register(subparsers) -> None:
@@ -50,6 +51,7 @@ def register(subparsers) -> None:
                    help="simulator preset or scene file (default paper-site)")
     p.add_argument("--quick", action="store_true", help="the tiny preset (seconds)")
     p.add_argument("--workers", type=arguments.workers, default=2, help="processes (default 2)")
+    add_scheduler_argument(p)
     p.add_argument("--size", default="320x240", type=arguments.frame_size,
                    help="frame size WxH (default 320x240)")
     p.add_argument("--seed", type=arguments.non_negative_int, default=0,
@@ -71,22 +73,49 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+#: The runs the demo simulates: it maps the first and localizes the second on that map.
+DEMO_RUNS = ("study", "localize")
+
+
+def check_demo_runs(preset: str) -> None:
+    """UserError (one line) unless the preset has the runs the demo needs (:data:`DEMO_RUNS`).
+
+    A preset of several robots (``three-robots``: runs ``robot1`` ... and
+    ``localize``) has no study run: its maps are built with ``kf build-many``
+    and joined with ``kf merge``.
+    """
+    runs = list(sim.load_scene(preset).runs)
+    missing = [r for r in DEMO_RUNS if r not in runs]
+    if missing:
+        raise UserError(
+            f"--preset {preset} has no {' or '.join(repr(r) for r in missing)} run (its runs: "
+            f"{', '.join(runs) or 'none'}); the demo maps a 'study' run and localizes a "
+            "'localize' run: for the runs of several robots, kf simulate each run, build their "
+            "maps with kf build-many and join them with kf merge (or kf build-many --merge)")
+
+
 def run(args) -> int:
     out = Path(args.out)
-    new_folder = not out.exists()
-    try:
-        _make_demo(args, out)
-    except BaseException:
-        if new_folder:             # nothing partial is left: the folder did not exist before
-            shutil.rmtree(out, ignore_errors=True)
-        raise
+    check_demo_runs("tiny" if args.quick else args.preset)   # before any work or file
+    with open_executor(args) as executor:     # a scheduler is reached before anything is written
+        new_folder = not out.exists()
+        try:
+            _make_demo(args, out, executor)
+        except BaseException:
+            if new_folder:         # nothing partial is left: the folder did not exist before
+                shutil.rmtree(out, ignore_errors=True)
+            raise
     if args.serve:
         return _serve(out / "map.zarr", args.port)
     return 0
 
 
-def _make_demo(args, out: Path) -> None:
-    """Every step of the demo into ``out`` (the flags were checked by the parser)."""
+def _make_demo(args, out: Path, executor) -> None:
+    """Every step of the demo into ``out`` (the flags were checked by the parser).
+
+    The parallel work runs on ``executor`` (``--workers`` processes or the
+    ``--scheduler`` cluster, whose workers read the frames the demo writes).
+    """
     preset = "tiny" if args.quick else args.preset
     settings = localizer_settings(args)
     progress = not args.no_progress
@@ -108,7 +137,7 @@ def _make_demo(args, out: Path) -> None:
     t0 = time.perf_counter()
     study_input = open_input(out / "study", camera=camera)
     source = study_input.frames
-    kmap = build_map(source, camera, window=50, ratio=0.5, workers=args.workers, origin=origin,
+    kmap = build_map(source, camera, window=50, ratio=0.5, workers=executor, origin=origin,
                      tqdm_bar=progress, source_path=study_input.frames_path,
                      command=f"kf demo --preset {preset}")
     timings["build_s"] = time.perf_counter() - t0
@@ -139,12 +168,12 @@ def _make_demo(args, out: Path) -> None:
         src = loc_input.frames
         if args.every == 1:
             return src
-        return [(i, img) for n, (i, img) in enumerate(src) if n % args.every == 0]
+        return select_frames(src, range(0, len(src), args.every))
 
     def run_method(name, localizer, tum_name, n_kf, note=""):
         t = time.perf_counter()
         res = localize_frames(localizer, loc_frames(),
-                              timestamps=stamps, workers=args.workers, tqdm_bar=progress)
+                              timestamps=stamps, workers=executor, tqdm_bar=progress)
         dt = time.perf_counter() - t
         res.write_tum(out / tum_name)
         ev = evaluate(read_tum(out / tum_name) if res.localized.any() else
@@ -175,7 +204,7 @@ def _make_demo(args, out: Path) -> None:
     shortlist_info = None
     if args.check_shortlist and loc.shortlist is not None:
         rec = shortlist_recall(loc, loc_frames(),
-                               every=args.check_shortlist, workers=args.workers,
+                               every=args.check_shortlist, workers=executor,
                                tqdm_bar=progress)
         diff = rec.pose_difference_m
         shortlist_info = {"frames_checked": rec.n_frames, "kept": rec.n_kept,

@@ -5,18 +5,21 @@ full check as :func:`kfcore.io.load_map` (every file read, every chunk's
 checksum, shapes, records): a store that ``load_map`` refuses, ``kf info``
 refuses with the same one-line message naming the damaged file, and exit 2.
 It ends with the map's health (:func:`kfcore.mapping.map_health`): segments
-anchored or not, rejected links and closures, the largest uncertainty.
+anchored or not, rejected links and closures, the largest uncertainty. A
+merged map lists its sessions: each one's source, how the merge placed it and
+an annotator's decision on that placement (accepted / rejected, the note).
 """
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from kfcore.cli import UserError
-from kfcore.io import StoreError, load_map, read_store_info
+from kfcore.io import Annotations, StoreError, load_map, read_store_info, resolve_store
 from kfcore.mapping import map_health
 
-__all__ = ["register", "format_info", "run"]
+__all__ = ["register", "format_info", "run", "session_rows"]
 
 
 def register(subparsers) -> None:
@@ -46,6 +49,45 @@ def _stats(stats: dict | None, unit: str = "") -> str:
             f"max {stats['max']:.4g}{unit}")
 
 
+def session_rows(kmap, map_path) -> list[dict]:
+    """One plain record per session of a merged map: source, placement, the annotator's decision.
+
+    Empty for a map of one session. The decisions are read only when the
+    store has them (``kf info`` writes nothing into the store).
+    """
+    if not kmap.session_info:
+        return []
+    decisions = {}
+    if (resolve_store(Path(map_path)) / "annotations" / "placements").is_dir():
+        decisions = Annotations(map_path).placement_decisions()
+    rows = []
+    for s, rec in enumerate(kmap.session_info):
+        placement = rec.get("placement") if isinstance(rec.get("placement"), dict) else {}
+        d = decisions.get(s)
+        rows.append({"session": s, "source": rec.get("source"), "status": placement.get("status"),
+                     "n_keyframes": int((kmap.session_of_keyframe == s).sum()),
+                     "n_links": placement.get("n_pairs"),
+                     "decision": None if d is None else ("accepted" if d["accepted"]
+                                                         else "rejected"),
+                     "decided_by": None if d is None else d.get("author"),
+                     "note": None if d is None else d.get("note")})
+    return rows
+
+
+def _session_line(row: dict) -> str:
+    text = (f"  session {row['session']}: {row['source']}, {row['status']}, "
+            f"{row['n_keyframes']} keyframes")
+    if row["status"] == "placed":
+        text += f", {row['n_links']} cross-map links"
+    if row["decision"]:
+        text += f"; placement {row['decision'].upper()} by the annotator"
+        text += f" {row['decided_by']}" if row["decided_by"] else ""
+        text += f" ({row['note']})" if row["note"] else ""
+    elif row["status"] == "placed":
+        text += "; placement not reviewed"
+    return text
+
+
 def format_info(info: dict) -> str:
     """The human-readable text ``kf info`` prints for :func:`kfcore.io.read_store_info`."""
     cam = info["camera"]
@@ -68,8 +110,11 @@ def format_info(info: dict) -> str:
         f"  similarity   {_stats(info['links']['similarity'])}",
         f"windows        {info['n_windows']}",
         "annotations    " + ", ".join(f"{n} {kind}" for kind, n in info["annotations"].items()),
-        "parameters" + ("" if info["params"] else "     (none)"),
     ]
+    if info.get("sessions"):
+        lines.append(f"sessions       {len(info['sessions'])}")
+        lines += [_session_line(row) for row in info["sessions"]]
+    lines.append("parameters" + ("" if info["params"] else "     (none)"))
     lines += [f"  {key:<17} {_fmt(value)}" for key, value in sorted(info["params"].items())]
     lines.append("provenance" + ("" if info["provenance"] else "     (none)"))
     lines += [f"  {key:<17} {_fmt(value)}" for key, value in sorted(info["provenance"].items())
@@ -83,7 +128,11 @@ def format_info(info: dict) -> str:
 def run(args) -> int:
     try:
         info = read_store_info(args.map)
-        health = map_health(load_map(args.map))
+        kmap = load_map(args.map)
+        health = map_health(kmap)
+        sessions = session_rows(kmap, args.map)
+        if sessions:                        # a merged map (a map of one video: no key)
+            info["sessions"] = sessions
     except StoreError as exc:
         raise UserError(str(exc)) from None
     info["health"] = health.as_dict()

@@ -21,10 +21,12 @@ import argparse
 import os
 from pathlib import Path
 
-from kfcore import field_rule
+from kfcore import CAMERA_FIELDS, OPTICS_FIELDS, field_rule
 from kfcore.cli import UserError, arguments
+from kfcore.cli._scheduler import add_scheduler_argument, open_executor
 from kfcore.cli.build import add_camera_arguments, open_command_input
-from kfcore.io import frame_timestamps, has_places, load_map, load_places, read_frames_table
+from kfcore.io import (frame_timestamps, has_places, load_map, load_places, read_frames_table,
+                       rectified_frames)
 from kfcore.mapping import (DEFAULT_MIN_SIMILARITY, Localizer, LocalizerParams, PlaceGraph,
                             TrackerParams, places_of_run,
                             localize_frames, track_frames)
@@ -37,11 +39,16 @@ CAMERA_RTOL = 1e-3
 
 
 def cameras_differ(a, b) -> list[str]:
-    """Names of the camera fields that differ between two cameras."""
+    """Names of the camera fields that differ between two cameras (distortion and tilt too:
+    the map's frames were rectified with its camera's)."""
     out = []
-    for k in ("fx", "fy", "cx", "cy", "width", "height", "ceiling_height"):
+    for k in CAMERA_FIELDS:
         va, vb = float(getattr(a, k)), float(getattr(b, k))
         if abs(va - vb) > CAMERA_RTOL * max(1.0, abs(va), abs(vb)):
+            out.append(f"{k} {vb:g} (frames) vs {va:g} (map)")
+    for k in OPTICS_FIELDS:
+        va, vb = float(getattr(a, k, 0.0)), float(getattr(b, k, 0.0))
+        if abs(va - vb) > CAMERA_RTOL * max(0.01, abs(va), abs(vb)):
             out.append(f"{k} {vb:g} (frames) vs {va:g} (map)")
     return out
 
@@ -114,11 +121,12 @@ def register(subparsers) -> None:
                         "kfcore.mapping.DEFAULT_MIN_SIMILARITY = 10)")
     add_localizer_arguments(p)
     p.add_argument("--workers", type=arguments.workers, default=1, help="processes")
+    add_scheduler_argument(p)
     p.add_argument("--track", action="store_true",
                    help="follow pose hypotheses over the sequence (frames in order) instead of "
                         "localizing each frame alone: the path tells identical places apart, a "
                         "frame no hypothesis explains restarts the global search (one process; "
-                        "--workers is ignored)")
+                        "--workers and --scheduler are ignored)")
     p.add_argument("--frames", metavar="frames.csv", type=arguments.existing_file,
                    help="timestamps per frame index (default: a frames.csv beside the frames)")
     p.add_argument("--fps", type=arguments.positive_float, default=3.0,
@@ -167,19 +175,24 @@ def run(args) -> int:
                             f"{args.map} was built with: {'; '.join(diff)}")
     kmap.camera.check_frame_size(*source.frame_size, name=f"the frames of {found.frames_path}",
                                  whose=f"the camera of the map {args.map}")
+    if cam is None:
+        # no camera with the frames: they are the map camera's, rectified as its frames were
+        source = rectified_frames(source, kmap.camera)
     settings = localizer_settings(args)
     stamps, stamps_from = timestamps_for(found, args)
     loc = Localizer(kmap, settings=settings)
+    graph = _stored_places(args.map, kmap)
     if getattr(args, "track", False):
+        # with the map's places, the tracked moves between rooms follow the place graph
         run_ = track_frames(loc, source, timestamps=stamps, settings=TrackerParams(),
-                            tqdm_bar=not args.no_progress)
+                            places=graph, tqdm_bar=not args.no_progress)
     else:
-        run_ = localize_frames(loc, source, timestamps=stamps, workers=args.workers,
-                               tqdm_bar=not args.no_progress)
+        with open_executor(args) as executor:   # reached before anything is written
+            run_ = localize_frames(loc, source, timestamps=stamps, workers=executor,
+                                   tqdm_bar=not args.no_progress)
     run_.write_tum(args.out, emit_ambiguous=args.emit_ambiguous)
     if args.csv:
         table = run_.to_frame(emit_ambiguous=args.emit_ambiguous)
-        graph = _stored_places(args.map, kmap)
         if graph is not None:
             place, share = places_of_run(graph, run_.similarities, run_.keyframe, run_.status)
             names = [p.name for p in graph.places]

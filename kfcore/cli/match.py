@@ -1,13 +1,19 @@
 """``kf match A B`` (one pair, every stage) and ``kf pairs DIR`` (the similarity table).
 
-Camera: ``--camera cam.yaml`` (keys fx, fy, cx, cy, width, height,
-ceiling_height, as :meth:`kfcore.Camera.to_dict` writes them; read by
-:meth:`kfcore.Camera.from_yaml`); otherwise a ``camera.yaml`` beside the
-images; otherwise, for the real
-``ceiling_pairs`` folder, its README camera
-(:func:`kfcore.io.realdata.ceiling_pairs_camera`); otherwise a 100-degree
-field-of-view camera under a 2.5 m ceiling, with a note that metres are then
-approximate.
+Camera, in this order (:func:`resolve_camera`; the command prints which one
+it used):
+
+1. ``--camera cam.yaml`` (keys fx, fy, cx, cy, width, height, ceiling_height,
+   as :meth:`kfcore.Camera.to_dict` writes them; read by
+   :meth:`kfcore.Camera.from_yaml`);
+2. a ``camera.yaml`` beside the images;
+3. when every image is one of the six real ``ceiling_pairs`` photographs,
+   recognised by its bytes (SHA-256, :func:`kfcore.io.realdata.is_ceiling_pairs_photograph`;
+   never by the folder's or the files' names), the camera their README gives
+   (:func:`kfcore.io.realdata.ceiling_pairs_camera`), as the project README
+   documents;
+4. otherwise a 100-degree field-of-view camera under a 2.5 m ceiling, with a
+   note that metres are then approximate.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from tqdm import tqdm
 
 from kfcore import Camera
 from kfcore.cli import UserError, arguments
-from kfcore.io import CEILING_FRAMES, ceiling_pairs_camera, find_companion_files
+from kfcore.io import ceiling_pairs_camera, find_companion_files, is_ceiling_pairs_photograph
 from kfcore.matching import (MatchParams, check_frame_matches_camera, compute_features, match,
                              read_frame)
 
@@ -35,26 +41,29 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".pp
 
 # --------------------------------------------------------------------------- camera
 
-def _is_ceiling_pairs_folder(folder: Path) -> bool:
-    return folder.name == "ceiling_pairs" or all(
-        (folder / f"{n}.png").is_file() for n in CEILING_FRAMES)
-
-
-def resolve_camera(camera_path, image_path: Path, shape) -> tuple[Camera, str]:
-    """The camera to use for images in ``image_path``'s folder, and where it came from."""
+def resolve_camera(camera_path, image_paths, shape) -> tuple[Camera, str]:
+    """The camera to use for ``image_paths`` (one path or several, same folder) and where it
+    came from (the module docstring's order)."""
+    paths = [Path(image_paths)] if isinstance(image_paths, (str, os.PathLike)) else \
+        [Path(p) for p in image_paths]
+    if not paths:
+        raise ValueError("resolve_camera needs at least one image path")
     h, w = shape[:2]
     if camera_path is not None:
         return Camera.from_yaml(camera_path), str(camera_path)
-    beside = find_companion_files(image_path.parent).camera_yaml
+    beside = find_companion_files(paths[0].parent).camera_yaml
     if beside is not None:
-        return Camera.from_yaml(beside), str(beside)
-    if _is_ceiling_pairs_folder(image_path.parent):
+        return Camera.from_yaml(beside), f"{beside} (beside the images)"
+    if all(is_ceiling_pairs_photograph(p) for p in paths):
         cam = ceiling_pairs_camera()
         if (cam.width, cam.height) != (w, h):
             cam = cam.scaled(w, h)
-        return cam, "ceiling_pairs README camera"
+        return cam, ("built-in camera of the real ceiling_pairs photographs (recognised by "
+                     "their SHA-256; its README's fx, fy, cx, cy, 2.8 m ceiling; a camera.yaml "
+                     "beside the images replaces it)")
     cam = Camera.from_fov(w, h, fov_deg=100.0, ceiling_height=2.5)
-    return cam, "assumed: 100 deg horizontal field of view, 2.5 m ceiling (metres approximate)"
+    return cam, ("assumed: 100 deg horizontal field of view, 2.5 m ceiling (metres approximate; "
+                 "put a camera.yaml beside the images or give --camera)")
 
 
 def _params(args):
@@ -170,7 +179,7 @@ def _run_match(args) -> int:
     params = _params(args)
     pa, pb = Path(args.image_a), Path(args.image_b)
     fa, fb = read_frame(pa), read_frame(pb)
-    camera, source = resolve_camera(args.camera, pa, fa.shape)
+    camera, source = resolve_camera(args.camera, [pa, pb], fa.shape)
     res = match(fa, fb, camera, params)
     if args.json:
         print(json.dumps({"a": str(pa), "b": str(pb), "camera": source, **res.summary()}))
@@ -201,7 +210,7 @@ def _run_pairs(args) -> int:
         raise UserError(f"{args.folder} holds {len(paths)} image(s); need at least 2")
     params = _params(args)
     first = read_frame(paths[0])
-    camera, source = resolve_camera(args.camera, paths[0], first.shape)
+    camera, source = resolve_camera(args.camera, paths, first.shape)
     features = {}
     for p in tqdm(paths, desc="features", unit="frame", disable=args.quiet, file=sys.stderr):
         frame = read_frame(p)

@@ -3,6 +3,13 @@
 Writes the PNG and, beside it, ``<name>.json`` with the scale and the
 world <-> pixel transform (world ``+x`` right, ``+y`` up; pixel ``(col, row)``
 is at ``x = x_min + col * m``, ``y = y_max - row * m``).
+
+Only keyframes whose poses are in one frame are drawn together
+(:func:`kfcore.mapping.mosaic.pose_frames`): by default the map's frame (the
+first segment and the segments anchored to it). A segment left unanchored is
+left out, with a warning on stderr; ``--segment N`` draws the frame of segment
+``N`` instead, and ``--panels`` also writes every unanchored segment to a
+panel of its own, ``<name>-segment<N>.png`` (and its ``.json``).
 """
 
 from __future__ import annotations
@@ -10,15 +17,16 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import sys
 
 import cv2
 import numpy as np
 
 from kfcore.cli import UserError, arguments
 from kfcore.io import load_map
-from kfcore.mapping import make_mosaic
+from kfcore.mapping import frame_of_segment, make_mosaic, pose_frames
 
-__all__ = ["register", "run", "draw_poses", "write_mosaic_png"]
+__all__ = ["register", "run", "draw_poses", "write_mosaic_png", "panel_path"]
 
 
 def draw_poses(mosaic, poses, *, color=(0, 0, 255)) -> np.ndarray:
@@ -81,18 +89,61 @@ def register(subparsers) -> None:
     p.add_argument("--max-side", dest="max_side", type=arguments.integer(2), default=4000,
                    help="largest side, pixels (default 4000; the scale is raised to fit)")
     p.add_argument("--poses", action="store_true", help="draw the keyframe poses")
+    p.add_argument("--segment", type=arguments.integer(0), default=None, metavar="N",
+                   help="draw the pose frame of segment N (default: the map's frame, the first "
+                        "segment and those anchored to it)")
+    p.add_argument("--panels", action="store_true",
+                   help="also write each unanchored segment to OUT-segment<N>.png (+ .json)")
     p.set_defaults(func=run)
 
 
+def panel_path(out, segment: int) -> Path:
+    """Where ``--panels`` writes the panel of ``segment``: ``<out stem>-segment<N>.png``."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}-segment{int(segment)}{out.suffix}")
+
+
+def _check_target(path: Path) -> None:
+    for target in (path, path.with_suffix(".json")):
+        if target.is_dir():
+            raise UserError(f"--out: {target} would replace a folder")
+
+
 def run(args) -> int:
-    meta_path = Path(args.out).with_suffix(".json")
-    if meta_path.is_dir():
-        raise UserError(f"--out: the transform {meta_path} would replace a folder")
+    _check_target(Path(args.out))
     kmap = load_map(args.map)
-    mosaic = make_mosaic(kmap, metres_per_pixel=args.scale, max_side=args.max_side)
-    write_mosaic_png(mosaic, args.out, poses=kmap.poses if args.poses else None)
-    h, w = mosaic.image.shape
-    print(f"{len(kmap)} keyframes -> {args.out} ({w}x{h} px, {mosaic.metres_per_pixel:.4f} m/px, "
-          f"pixel (0,0) at world ({mosaic.x_min:.3f}, {mosaic.y_max:.3f}) m; transform in "
-          f"{Path(args.out).with_suffix('.json')})")
+    if args.segment is not None:
+        if args.panels:
+            raise UserError("--panels and --segment are exclusive: --panels writes the map's "
+                            "frame and every unanchored segment")
+        try:
+            drawn = frame_of_segment(kmap, args.segment)
+        except ValueError as exc:
+            raise UserError(f"--segment: {exc}") from None
+    else:
+        drawn = pose_frames(kmap)[0]
+    panels = [g for g in pose_frames(kmap)[1:]] if args.panels else []
+    for group in panels:
+        _check_target(panel_path(args.out, group[0]))
+    # every image is drawn before the first file is written
+    mosaics = [(Path(args.out), make_mosaic(kmap, metres_per_pixel=args.scale,
+                                            max_side=args.max_side, segments=drawn))]
+    mosaics += [(panel_path(args.out, g[0]), make_mosaic(kmap, metres_per_pixel=args.scale,
+                                                          max_side=args.max_side, segments=g))
+                for g in panels]
+    for path, mosaic in mosaics:
+        write_mosaic_png(mosaic, path, poses=kmap.poses[mosaic.keyframes] if args.poses
+                         else None)
+        h, w = mosaic.image.shape
+        what = ", ".join(map(str, mosaic.segments))
+        print(f"{len(mosaic.keyframes)} of {len(kmap)} keyframes (segment(s) {what}) -> {path} "
+              f"({w}x{h} px, {mosaic.metres_per_pixel:.4f} m/px, pixel (0,0) at world "
+              f"({mosaic.x_min:.3f}, {mosaic.y_max:.3f}) m; transform in "
+              f"{path.with_suffix('.json')})")
+    main = mosaics[0][1]
+    if main.warning and not panels:
+        print(f"WARNING: {main.warning}; draw them with --segment N, or --panels for one "
+              "image per unanchored segment", file=sys.stderr)
+    elif main.warning:
+        print(f"WARNING: {main.warning}; each is in its own panel above", file=sys.stderr)
     return 0

@@ -87,15 +87,22 @@ def plot_map(kmap, mosaic, path, *, scene=None, study_xy=None) -> Path:
     if study_xy is not None:
         ax.plot(study_xy[:, 0], study_xy[:, 1], color="tab:cyan", lw=0.6, alpha=0.7,
                 label="study path (ground truth)")
-    p = kmap.poses
+    # only the keyframes of the mosaic's pose frame: an unanchored segment's poses are in a
+    # frame of their own and would land at a meaningless place here
+    drawn = np.asarray(getattr(mosaic, "keyframes", np.arange(len(kmap))), np.int64)
+    p = kmap.poses[drawn]
     ax.quiver(p[:, 0], p[:, 1], np.cos(p[:, 2]), np.sin(p[:, 2]), color="tab:red",
               angles="xy", scale_units="xy", scale=3.0, width=0.004, label="keyframes")
     ax.scatter(p[:, 0], p[:, 1], s=10, color="tab:red")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal")
-    ax.set_title(f"Keyframe map: {len(kmap)} keyframes, {kmap.n_segments} segment(s); "
-                 f"mosaic {mosaic.metres_per_pixel * 100:.1f} cm/px")
+    title = (f"Keyframe map: {len(kmap)} keyframes, {kmap.n_segments} segment(s); "
+             f"mosaic {mosaic.metres_per_pixel * 100:.1f} cm/px")
+    if getattr(mosaic, "left_out", ()):
+        title += (f"\nNOT drawn: {mosaic.n_left_out} keyframes of unanchored segment(s) "
+                  f"{', '.join(map(str, mosaic.left_out))} (poses in frames of their own)")
+    ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
     out = _save(fig, Path(path))
     plt.close(fig)
@@ -495,6 +502,8 @@ def write_report(out_dir, *, kmap, mosaic, results: list[MethodResult], groundtr
             parts.append(f"<p><b>{html.escape(m.name)}</b>: {html.escape(m.note)}</p>")
     for caption, p in figs:
         parts.append(f"<h2>{html.escape(caption)}</h2><img src='{html.escape(p.name)}'>")
+        if p.name == "map.png" and getattr(mosaic, "warning", None):
+            parts.append(f"<p><b>Warning</b>: {html.escape(mosaic.warning)}.</p>")
     parts.append("</body></html>")
     page = out / "report.html"
     tmp = out / ".report.html.tmp"

@@ -23,9 +23,12 @@ from kfcore.io.inputs import (  # noqa: F401
     read_frames_table, frame_timestamps, CAMERA_FILE, SCENE_FILE,
     GROUNDTRUTH_FILE, FRAMES_TABLE_FILE,
 )
+from kfcore.io.rectified_frames import (  # noqa: F401
+    RectifiedFrames, rectified_frames, raw_frames,
+)
 from kfcore.io.realdata import (  # noqa: F401
     ceiling_pairs_camera, CEILING_PAIRS, CEILING_FRAMES, README_ROTATION_DEG,
-    default_ceiling_pairs_dir,
+    default_ceiling_pairs_dir, CEILING_FRAME_SHA256, is_ceiling_pairs_photograph,
 )
 from kfcore.io.store_format import (  # noqa: F401
     SCHEMA_NAME, SCHEMA_VERSION, POSE_COMPONENTS, POSE_UNITS,
@@ -48,7 +51,7 @@ from kfcore.io.places_store import (  # noqa: F401
 )
 
 __all__ = [
-    "fsync_dir",
+    "fsync_dir", "RectifiedFrames", "rectified_frames", "raw_frames",
     "PLACES_GROUP", "PLACES_SCHEMA_VERSION", "save_places", "load_places", "remove_places", "has_places", "carry_places",
     "Annotations", "ANNOTATION_KINDS", "CSV_COLUMNS", "create_annotations_group", "count_items",
     "copy_items", "merge_items", "replace_directory", "find_leftovers", "clean_leftovers",
@@ -56,7 +59,8 @@ __all__ = [
     "IMAGE_SUFFIXES", "natural_key", "decode_image_quietly", "Input", "CompanionFiles", "open_input",
     "find_companion_files", "read_frames_table", "frame_timestamps", "CAMERA_FILE", "SCENE_FILE",
     "GROUNDTRUTH_FILE", "FRAMES_TABLE_FILE", "ceiling_pairs_camera", "CEILING_PAIRS", "CEILING_FRAMES",
-    "README_ROTATION_DEG", "default_ceiling_pairs_dir", "SCHEMA_NAME", "SCHEMA_VERSION", "POSE_COMPONENTS",
+    "README_ROTATION_DEG", "default_ceiling_pairs_dir", "CEILING_FRAME_SHA256",
+    "is_ceiling_pairs_photograph", "SCHEMA_NAME", "SCHEMA_VERSION", "POSE_COMPONENTS",
     "POSE_UNITS", "ARRAY_LAYOUT", "StoreError", "holds_zarr_group", "resolve_store",
     "read_root_attributes", "load_map", "read_store_info", "save_map",
     "Trajectory", "read_tum", "write_tum", "yaw_to_quaternion", "quaternion_to_yaw",

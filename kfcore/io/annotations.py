@@ -6,6 +6,7 @@ Layout, under the map's ``annotations`` group::
     annotations/decisions/<keyframe>/zarr.json   accept / reject of a keyframe
     annotations/signs/<id>/zarr.json             a named ground-truth sign
     annotations/notes/<id>/zarr.json             a free-text note
+    annotations/placements/<session>/zarr.json   accept / reject of a merged session's placement
 
 Each item is a tiny zarr 3 group whose attributes are the record (plain zarr
 reads it: ``zarr.open_group(path)["annotations/signs"]``). An item is written
@@ -20,7 +21,17 @@ writer makes (not JSON, wrong types, an id not in the writer's format, a
 keyframe out of range) is skipped, never returned, and reported by
 :meth:`Annotations.skipped` (and ``to_records()["skipped"]``) as
 ``(item path, problem)``, so a shared map cannot put arbitrary values in
-front of a program that shows its annotations.
+front of a program that shows its annotations (the rules:
+:mod:`kfcore.io.annotation_records`).
+
+A placement decision (``placements``) is an annotator's verdict on where a
+merge put a session (:mod:`kfcore.mapping.merge`): its ``session``,
+``accepted``, an optional ``note`` and the session's ``source`` when decided.
+Only a session the merge placed can be decided (not the reference, not one
+left out), and a decision whose ``source`` is no longer its session's (the
+map was merged again, its sessions renumbered) is skipped on load. The
+decision is a record: the engine does not drop a rejected session by itself
+(merge again without that map to drop it).
 """
 
 from __future__ import annotations
@@ -29,7 +40,6 @@ import csv
 import errno
 import io
 import json
-import math
 import os
 import re
 from datetime import datetime, timezone
@@ -39,17 +49,18 @@ import shutil
 
 import numpy as np
 
+from kfcore.io.annotation_records import finite_number, is_int, record_problem, session_problem
 from kfcore.io.atomic_swap import fsync_dir, remove_entry
 from kfcore.io.store_format import StoreError, read_root_attributes, resolve_store
 
 __all__ = ["Annotations", "ANNOTATION_KINDS", "CSV_COLUMNS", "create_annotations_group",
            "count_items", "copy_items", "merge_items"]
 
-ANNOTATION_KINDS = ("labels", "decisions", "signs", "notes")
+ANNOTATION_KINDS = ("labels", "decisions", "signs", "notes", "placements")
 GROUP = "annotations"
 ANNOTATIONS_SCHEMA_VERSION = 1
-CSV_COLUMNS = ("kind", "id", "keyframe", "region", "accepted", "name", "u", "v", "x", "y", "text",
-               "author", "created", "written")
+CSV_COLUMNS = ("kind", "id", "keyframe", "session", "region", "accepted", "name", "u", "v", "x",
+               "y", "text", "note", "source", "author", "created", "written")
 _SIGN_FIELDS = ("name", "keyframe", "u", "v", "x", "y")
 
 
@@ -104,7 +115,7 @@ def _remove_item_dir(kind_dir: Path, key: str) -> bool:
 
 
 def create_annotations_group(store_folder) -> Path:
-    """Create an empty ``annotations`` group (with its four kinds) in a store folder."""
+    """Create an empty ``annotations`` group (with every kind's group) in a store folder."""
     root = Path(store_folder) / GROUP
     root.mkdir(exist_ok=True)
     if not (root / "zarr.json").exists():
@@ -198,16 +209,6 @@ def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
 
 
-def _finite(value, what: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
-                                                                      np.floating)):
-        raise ValueError(f"{what} must be a number, got {value!r}")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ValueError(f"{what} must be finite, got {value!r}")
-    return out
-
-
 def _item_id(value, prefix: str) -> str:
     """An id as :meth:`Annotations.add_sign` / ``add_note`` make them; never a path."""
     if not isinstance(value, str) or not re.fullmatch(rf"{prefix}-[0-9a-f]{{1,64}}", value):
@@ -219,89 +220,6 @@ def _text(value, what: str) -> str:
     if not isinstance(value, str) or not value.strip():
         raise ValueError(f"{what} must be a non-empty string, got {value!r}")
     return value.strip()
-
-
-# -- validation on load: a record as the writer makes it, or the reason it is not ------------
-_ID_PREFIXES = {"signs": "sign", "notes": "note"}
-
-
-def _short(value, limit: int = 60) -> str:
-    """``repr(value)``, cut to ``limit`` characters (a problem stays one short line)."""
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
-def _record_problem(kind: str, key: str, record, shape) -> str | None:
-    """Why ``record`` (item ``key`` of ``kind``) is not a record the writer makes; None if it is.
-
-    ``shape()`` gives ``(K, height, width)`` of the map's keyframe images
-    (called only when a record has a keyframe or an image position).
-    """
-    if not isinstance(record, dict):
-        return f"the record is not a JSON object (got {type(record).__name__})"
-    expected = kind[:-1]
-    if record.get("kind") != expected:
-        return f"kind is {_short(record.get('kind'))}, not {expected!r}"
-    rid = record.get("id")
-    keyframe = record.get("keyframe")
-    if kind in _ID_PREFIXES:
-        prefix = _ID_PREFIXES[kind]
-        if not isinstance(rid, str) or not re.fullmatch(rf"{prefix}-[0-9a-f]{{1,64}}", rid):
-            return f"id {_short(rid)} is not a {prefix} id (like {prefix}-0123456789abcdef)"
-    if kind not in _ID_PREFIXES or keyframe is not None:
-        if not _is_int(keyframe):
-            return f"keyframe {_short(keyframe)} is not an integer keyframe index"
-        k = shape()[0]
-        if not 0 <= int(keyframe) < k:
-            return f"keyframe {int(keyframe)} is out of range: the map has {k} keyframes"
-    if kind not in _ID_PREFIXES and rid != str(keyframe):
-        return f"id {_short(rid)} is not its keyframe {keyframe} as text"
-    if rid != key:
-        return f"id {_short(rid)} differs from the item's folder name"
-    texts = {"labels": "region", "signs": "name", "notes": "text"}
-    field = texts.get(kind)
-    if field is not None and not (isinstance(record.get(field), str)
-                                  and record[field].strip()):
-        return f"{field} {_short(record.get(field))} is not a non-empty string"
-    if kind == "decisions" and not isinstance(record.get("accepted"), bool):
-        return f"accepted {_short(record.get('accepted'))} is not true or false"
-    if kind == "signs":
-        problem = _place_problem(record, keyframe, shape)
-        if problem:
-            return problem
-    author = record.get("author")
-    if author is not None and not (isinstance(author, str) and author.strip()):
-        return f"author {_short(author)} is not a non-empty string"
-    for stamp in ("created", "written"):
-        if record.get(stamp) is not None and not isinstance(record[stamp], str):
-            return f"{stamp} {_short(record[stamp])} is not a time (ISO 8601 text)"
-    return None
-
-
-def _place_problem(record: dict, keyframe, shape) -> str | None:
-    """Why a sign's place (``u, v`` on ``keyframe``, ``x, y`` on the map) is not valid."""
-    u, v, x, y = (record.get(name) for name in ("u", "v", "x", "y"))
-    if (u is None) != (v is None) or (x is None) != (y is None):
-        return "a sign needs both u and v or neither, and both x and y or neither"
-    if u is None and x is None:
-        return "a sign has no place (neither u, v nor x, y)"
-    try:
-        numbers = [_finite(n, name) for n, name in ((u, "u"), (v, "v"), (x, "x"), (y, "y"))
-                   if n is not None]
-    except ValueError as exc:
-        return str(exc) if len(str(exc)) < 120 else str(exc)[:117] + "..."
-    if u is not None:
-        if keyframe is None:
-            return "a sign with u, v has no keyframe"
-        _k, h, w = shape()
-        u, v = numbers[0], numbers[1]
-        if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
-            return f"(u, v) = ({u:g}, {v:g}) is outside the {w}x{h} keyframe image"
-    return None
 
 
 class Annotations:
@@ -355,6 +273,11 @@ class Annotations:
             raise StoreError(f"{self.path}: cannot read the keyframe count ({exc})") from None
         return k, h, w
 
+    def _map_sessions(self) -> list:
+        """The map's session records (root attribute ``sessions``; empty: one session)."""
+        records = read_root_attributes(self._folder())[1].get("sessions") or []
+        return records if isinstance(records, list) else []
+
     def _keyframe(self, keyframe, what: str = "keyframe") -> int:
         if isinstance(keyframe, (bool, np.bool_)) or not isinstance(keyframe, (int, np.integer)):
             raise ValueError(f"{what} must be an integer keyframe index, got {keyframe!r}")
@@ -407,6 +330,12 @@ class Annotations:
         (``annotations/notes/<id>``).
         """
         shape = shape or self._shape_once()
+        cache = []
+
+        def sessions():
+            if not cache:
+                cache.append(self._map_sessions())
+            return cache[0]
         records, skipped = [], []
         for item in sorted(self._kind_dir(kind).iterdir()):
             if item.name.startswith("."):
@@ -425,7 +354,7 @@ class Annotations:
                 skipped.append((where, "zarr.json is not a JSON document"))
                 continue
             record = doc.get("attributes") if isinstance(doc, dict) else None
-            problem = _record_problem(kind, item.name, record, shape)
+            problem = record_problem(kind, item.name, record, shape, sessions)
             if problem is None:
                 records.append(record)
             else:
@@ -475,6 +404,42 @@ class Annotations:
         keyframe = self._keyframe(keyframe)
         return _remove_item_dir(self._kind_dir("decisions"), str(keyframe))
 
+    # -- placement decisions on the sessions of a merged map ---------------------------
+    def set_placement_decision(self, session: int, accepted: bool, *,
+                               note: str | None = None) -> dict:
+        """Accept (``True``) or reject (``False``) where a merge placed ``session``; the record.
+
+        ValueError (one line) for a session the merge did not place (the
+        reference, one left out, a map of one session) or an empty note.
+        """
+        sessions = self._map_sessions()
+        problem = session_problem(session, sessions)
+        if problem:
+            raise ValueError(problem)
+        if not isinstance(accepted, bool):
+            raise ValueError(f"accepted must be True or False, got {accepted!r}")
+        if note is not None:
+            note = _text(note, "placement note")
+        key = str(int(session))
+        old = self._read("placements", key)
+        record = self._record("placements", key, {
+            "session": int(session), "accepted": accepted, "note": note,
+            "source": sessions[int(session)].get("source")},
+            created=old.get("created") if old else None)
+        self._write("placements", key, record)
+        return record
+
+    def clear_placement_decision(self, session: int) -> bool:
+        """Remove the decision on ``session``'s placement; ``False`` if there was none."""
+        if not is_int(session):
+            raise ValueError(f"session must be an integer, got {session!r}")
+        return _remove_item_dir(self._kind_dir("placements"), str(int(session)))
+
+    def placement_decisions(self) -> dict[int, dict]:
+        """``{session: record}`` of the placement decisions (``accepted``, ``note``, ``author``)."""
+        return {int(r["session"]): r for r in sorted(self._items("placements"),
+                                                     key=lambda r: r["session"])}
+
     # -- signs ------------------------------------------------------------------------
     def _sign_fields(self, name, keyframe, u, v, x, y) -> dict:
         name = _text(name, "sign name")
@@ -489,12 +454,12 @@ class Annotations:
         if u is not None:
             if keyframe is None:
                 raise ValueError("u, v place a sign on a keyframe image: give the keyframe too")
-            u, v = _finite(u, "u"), _finite(v, "v")
+            u, v = finite_number(u, "u"), finite_number(v, "v")
             _k, h, w = self._map_shape()
             if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
                 raise ValueError(f"(u, v) = ({u}, {v}) is outside the {w}x{h} keyframe image")
         if x is not None:
-            x, y = _finite(x, "x"), _finite(y, "y")
+            x, y = finite_number(x, "x"), finite_number(y, "y")
         return {"name": name, "keyframe": keyframe, "u": u, "v": v, "x": x, "y": y}
 
     def add_sign(self, name: str, *, keyframe: int | None = None, u: float | None = None,
@@ -589,6 +554,7 @@ class Annotations:
             "decisions": sorted(loaded["decisions"][0], key=lambda r: r["keyframe"]),
             "signs": sorted(loaded["signs"][0], key=by_time),
             "notes": sorted(loaded["notes"][0], key=by_time),
+            "placements": sorted(loaded["placements"][0], key=lambda r: r["session"]),
             "skipped": sorted(p for kind in ANNOTATION_KINDS for p in loaded[kind][1]),
         }
 
@@ -604,8 +570,8 @@ class Annotations:
     def export_csv(self, path) -> Path:
         """Write every item as one CSV row with a ``kind`` column; returns the path.
 
-        Columns: ``kind, id, keyframe, region, accepted, name, u, v, x, y,
-        text, author, created, written``; fields a kind does not have are empty.
+        Columns: :data:`CSV_COLUMNS` (``kind, id, keyframe, session, region,
+        accepted, ...``); fields a kind does not have are empty.
         """
         path = Path(path)
         records = self.to_records()

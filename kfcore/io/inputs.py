@@ -19,6 +19,14 @@ one-line errors ``file:line: problem``), which refuses values no real camera has
 A camera whose size is not the frames' is an error
 (:func:`kfcore.matching.images.check_frame_matches_camera`).
 
+A camera with lens distortion or a tilted mount (``k1 .. k3, p1, p2``,
+``tilt_deg, tilt_azimuth_deg`` in the camera file) gets its frames rectified
+here, once, before anything else reads them
+(:func:`kfcore.io.rectified_frames.rectified_frames`): :attr:`Input.frames`
+yields the view of the level camera :meth:`~kfcore.camera.Camera.level` (the
+same ``fx .. ceiling_height``), and :attr:`Input.camera` keeps the optics so
+that the map records them.
+
 The simulator's ``frames.csv`` (index, timestamp, x, y, heading, region,
 kidnapped) is read by :func:`read_frames_table`; ``groundtruth.tum`` is
 only located (its reader, :func:`kfcore.io.tum.read_tum`, is
@@ -36,6 +44,7 @@ import pandas as pd
 
 from kfcore.camera import Camera
 from kfcore.io.frame_source import FrameSource, open_frames
+from kfcore.io.rectified_frames import rectified_frames
 from kfcore.matching.images import check_frame_matches_camera
 
 __all__ = ["Input", "CompanionFiles", "open_input", "find_companion_files", "read_frames_table",
@@ -159,7 +168,8 @@ class Input:
     frames_path : pathlib.Path
         The video file or the image folder.
     frames : kfcore.io.frame_source.FrameSource
-        The frames (gray uint8), streamed.
+        The frames (gray uint8), streamed; rectified (undistorted, levelled) when the
+        camera has distortion or tilt.
     camera : kfcore.camera.Camera or None
         The frames' camera, ``None`` when none was given or found.
     camera_source : str or None
@@ -238,7 +248,7 @@ def _camera_of(camera, companions: CompanionFiles) -> tuple[Camera | None, str |
     return None, None
 
 
-def open_input(path, *, camera=None) -> Input:
+def open_input(path, *, camera=None, rectify: bool = True) -> Input:
     """Open a video file, an image folder or a ``kf simulate`` output folder.
 
     Parameters
@@ -249,6 +259,9 @@ def open_input(path, *, camera=None) -> Input:
         The frames' camera, or a camera file to read it from. Without it the
         camera is ``camera.yaml`` beside the frames, else the simulator's
         ``scene.yaml`` beside them, else ``None``.
+    rectify : bool
+        Rectify the frames of a camera with distortion or tilt (the default); ``False``
+        gives the recorded frames (self-calibration, :mod:`kfcore.mapping.calibrate`).
 
     Returns
     -------
@@ -281,5 +294,7 @@ def open_input(path, *, camera=None) -> Input:
             raise ValueError(f"{exc}; camera from {camera_source}") from None
     table = (read_frames_table(companions.frames_csv, required=())
              if companions.frames_csv is not None else None)
+    if rectify:
+        frames = rectified_frames(frames, cam)
     return Input(path=given, frames_path=frames_path, frames=frames, camera=cam,
                  camera_source=camera_source, companions=companions, frames_table=table)

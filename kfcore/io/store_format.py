@@ -28,6 +28,9 @@ examples)::
       windows/continuous           (window_sample,) bool: the fit continues the path (continuity check)
       windows/check_code           (window,) int32, attrs["categories"] = the checks ("" = none)
       annotations/{labels,decisions,signs,notes}/<id>   one tiny group per item
+    schema version 3 adds (a version 1 or 2 store reads as one session, session 0):
+      keyframes/session            (keyframe,) int32: the session (source map) of each keyframe
+      root attrs["sessions"]       one record per session (its source and provenance, its placement)
 
 Every array carries a CRC-32C checksum codec, so a damaged chunk is an error
 and never silently wrong data, and every chunk is written (no implicit fill
@@ -62,6 +65,7 @@ __all__ = [
     "SCHEMA_NAME",
     "SCHEMA_VERSION",
     "ARRAY_LAYOUT_V2",
+    "ARRAY_LAYOUT_V3",
     "array_layout",
     "POSE_COMPONENTS",
     "POSE_UNITS",
@@ -75,7 +79,7 @@ __all__ = [
 
 #: The ``kfmap`` root attribute of a store: schema name and the newest version this software reads.
 SCHEMA_NAME = "kfmap.keyframe_map"
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 #: The components of ``keyframes/pose`` and ``links/relative_pose``, and their units.
 POSE_COMPONENTS = ["x", "y", "heading"]
@@ -113,9 +117,19 @@ ARRAY_LAYOUT_V2 = {
 }
 
 
+#: The arrays schema version 3 adds: (group, name) -> (dimension names, dtype).
+ARRAY_LAYOUT_V3 = {
+    ("keyframes", "session"): (("keyframe",), np.int32),
+}
+
+
 def array_layout(schema_version: int) -> dict:
     """Every array a store of ``schema_version`` holds."""
-    return dict(ARRAY_LAYOUT) if schema_version < 2 else {**ARRAY_LAYOUT, **ARRAY_LAYOUT_V2}
+    if schema_version < 2:
+        return dict(ARRAY_LAYOUT)
+    if schema_version < 3:
+        return {**ARRAY_LAYOUT, **ARRAY_LAYOUT_V2}
+    return {**ARRAY_LAYOUT, **ARRAY_LAYOUT_V2, **ARRAY_LAYOUT_V3}
 
 
 class StoreError(ValueError):

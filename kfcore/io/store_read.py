@@ -125,6 +125,8 @@ def _check_shapes(arrays: dict, camera: Camera, given: Path) -> None:
             expect[f"links/{name}"] = (n_links,)
         expect["windows/continuous"] = (n_samples,)
         expect["windows/check_code"] = (n_windows,)
+    if "keyframes/session" in arrays:            # schema version 3
+        expect["keyframes/session"] = (k,)
     for key, want in expect.items():
         if shape(key) != want:
             raise StoreError(f"{given}: inconsistent map store: {key} has shape {shape(key)}, "
@@ -269,6 +271,11 @@ def _read_checked(path, *, progress: bool = False) -> tuple[Path, dict, Keyframe
     verified = data["links/verified"] if v2 else np.ones(n_links, bool)
     checks = _decoded(data, arrays, "windows/check_code", given) if v2 else None
     covariances = data["keyframes/covariance"] if v2 else None
+    sessions = data.get("keyframes/session")     # schema version 3; before: all session 0
+    session_info = attrs.get("sessions", []) if sessions is not None else []
+    if not isinstance(session_info, list):
+        raise StoreError(f"{given}: corrupt map store: the 'sessions' attribute in zarr.json is "
+                         f"a {type(session_info).__name__}, not a list")
     if covariances is not None and np.isnan(covariances).all():
         covariances = None
     try:
@@ -283,7 +290,8 @@ def _read_checked(path, *, progress: bool = False) -> tuple[Path, dict, Keyframe
                            frame_indices=data["keyframes/frame_index"],
                            poses=data["keyframes/pose"], segments=data["keyframes/segment"],
                            links=links, windows=_windows(data, categories, given, checks),
-                           params=params, provenance=provenance, covariances=covariances)
+                           params=params, provenance=provenance, covariances=covariances,
+                           sessions=sessions, session_info=session_info)
         kmap.validate()
     except StoreError:
         raise

@@ -73,6 +73,7 @@ def _write_store(kmap: KeyframeMap, folder: Path, *, progress: bool) -> None:
         "camera": kmap.camera.to_dict(),
         "params": kmap.params,
         "provenance": kmap.provenance,
+        "sessions": kmap.session_info,
     })
     pose_attrs = {"components": POSE_COMPONENTS, "units": POSE_UNITS}
 
@@ -90,6 +91,9 @@ def _write_store(kmap: KeyframeMap, folder: Path, *, progress: bool) -> None:
                  attributes={"description": "global pose", **pose_attrs})
     _write_array(kf, "segment", kmap.segments.astype(np.int32), ("keyframe",),
                  attributes={"description": "map segment (a break starts a new one)"})
+    _write_array(kf, "session", kmap.session_of_keyframe.astype(np.int32), ("keyframe",),
+                 attributes={"description": "session (source map) of each keyframe; root "
+                                            "attrs['sessions'] describes each"})
     cov = (np.full((k, 3, 3), np.nan) if kmap.covariances is None
            else kmap.covariances.astype(np.float64))
     _write_array(kf, "covariance", cov, ("keyframe", "pose_component", "pose_component_2"),

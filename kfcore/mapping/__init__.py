@@ -9,11 +9,18 @@ from kfcore.mapping.baselines import (  # noqa: F401
 from kfcore.mapping.build import (  # noqa: F401
     map_params, map_from_extraction, build_map,
 )
+from kfcore.mapping.calibrate import (  # noqa: F401
+    CalibrationParams, CalibrationPair, TiltCalibration, calibrate_tilt, rigidity_residuals,
+)
 from kfcore.mapping.chain import (  # noqa: F401
     check_pose, links_from_extraction, chain_poses, segment_anchors,
 )
 from kfcore.mapping.continuity import (  # noqa: F401
     ContinuityCheck, check_continuity, CHECK_VERIFIED,
+)
+from kfcore.mapping.executor import (  # noqa: F401
+    Executor, SerialExecutor, ProcessExecutor, DaskExecutor, make_executor, FrameReference,
+    frame_reference, FrameSelection, select_frames, CONNECT_TIMEOUT_S,
 )
 from kfcore.mapping.frames import (  # noqa: F401
     as_gray_uint8, iter_indexed_frames, single_threaded_opencv,
@@ -47,7 +54,7 @@ from kfcore.mapping.localize_run import (  # noqa: F401
     LocalizationRun, localize_frames, run_from_localizations, ShortlistRecall, shortlist_recall,
 )
 from kfcore.mapping.mosaic import (  # noqa: F401
-    Mosaic, make_mosaic, keyframe_footprints, frame_coverage,
+    Mosaic, make_mosaic, keyframe_footprints, frame_coverage, pose_frames, frame_of_segment,
     MOSAIC_MEMORY_BUDGET, MOSAIC_BYTES_PER_PIXEL,
 )
 from kfcore.mapping.pair_score import (  # noqa: F401
@@ -62,6 +69,12 @@ from kfcore.mapping.pose_graph import (  # noqa: F401
 from kfcore.mapping.tracking import (  # noqa: F401
     Hypothesis, track_frames,
 )
+from kfcore.mapping.merge import (  # noqa: F401
+    MergeParams, SessionPlacement, MergeResult, merge_maps, check_mergeable, camera_differences,
+)
+from kfcore.mapping.merge_candidates import (  # noqa: F401
+    CandidatePair, CrossPair, Placement, find_placement,
+)
 
 from kfcore.mapping.places import (  # noqa: F401
     PlaceParams, Place, PlaceEdge, PlaceGraph, PLACE_KINDS, UNKNOWN_PLACE,
@@ -72,6 +85,9 @@ from kfcore.mapping.place_votes import (  # noqa: F401
 )
 
 __all__ = [
+    "CalibrationParams", "CalibrationPair", "TiltCalibration", "calibrate_tilt", "rigidity_residuals",
+    "Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "make_executor",
+    "FrameReference", "frame_reference", "FrameSelection", "select_frames", "CONNECT_TIMEOUT_S",
     "loop_closure_errors",
     "keyframe_scale_of_map",
     "OdometryParams", "OdometryPoses", "read_odometry", "LinkOdometryCheck",
@@ -88,8 +104,11 @@ __all__ = [
     "extract_keyframes", "LOCALIZED", "AMBIGUOUS", "NOT_LOCALIZED", "STATUSES",
     "MIN_POINT_SIGMA_PX", "different_place", "relative_pose_covariance", "global_covariance", "FrameLocalization",
     "Localizer", "params_of_map", "LocalizationRun", "localize_frames", "ShortlistRecall",
-    "shortlist_recall", "Mosaic", "make_mosaic", "keyframe_footprints", "frame_coverage",
+    "shortlist_recall", "Mosaic", "make_mosaic", "keyframe_footprints", "frame_coverage", "pose_frames",
+    "frame_of_segment",
     "MOSAIC_MEMORY_BUDGET", "MOSAIC_BYTES_PER_PIXEL", "PairScore", "score_pair", "PoseGraphParams",
     "LocalizerParams", "DEFAULT_MIN_SIMILARITY", "PoseGraphResult", "refine_poses",
     "run_from_localizations", "TrackerParams", "Hypothesis", "track_frames",
+    "MergeParams", "SessionPlacement", "MergeResult", "merge_maps", "check_mergeable",
+    "camera_differences", "CandidatePair", "CrossPair", "Placement", "find_placement",
 ]

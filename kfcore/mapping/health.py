@@ -138,16 +138,41 @@ def _short(note: str | None) -> str:
     return head.split(" (")[0]
 
 
+def _joined_to_first(k: int, links) -> np.ndarray:
+    """``(K,)`` bool: the keyframes that verified links join to keyframe 0 (its pose frame).
+
+    In a map of one video that is what the anchors say (closures are only
+    searched within a frame); in a merged map the links that placed a session
+    (closures between sessions, :mod:`kfcore.mapping.merge`) join its segments too.
+    """
+    parent = list(range(k))
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for link in links:
+        if link.verified:
+            ra, rb = find(link.src), find(link.dst)
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+    root = find(0) if k else 0
+    return np.array([find(a) == root for a in range(k)], bool)
+
+
 def map_health(kmap: KeyframeMap) -> MapHealth:
     """The health of a map (module docstring)."""
     seg = np.asarray(kmap.segments)
     records = {r["segment"]: r for r in (kmap.provenance or {}).get("segment_anchors", [])}
     anchored_links = {l.dst for l in kmap.links if l.kind == "anchor" and l.verified}
+    joined = _joined_to_first(len(kmap), kmap.links)   # a merged map's sessions: merge links
     segments = []
     for s in np.unique(seg):
         first = int(np.flatnonzero(seg == s)[0])
         rec = records.get(int(s), {})
-        anchored = bool(s == 0 or first in anchored_links)
+        anchored = bool(s == 0 or first in anchored_links or joined[first])
         segments.append({"segment": int(s), "keyframes": int((seg == s).sum()),
                          "anchored": anchored,
                          "anchored_to": rec.get("anchored_to") if anchored else None,

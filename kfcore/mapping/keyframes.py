@@ -18,15 +18,16 @@ of video").
 :func:`iter_windows` is the streaming driver: it reads frames one at a time
 from any frame source, keeps a look-ahead buffer of at most ``W`` frames and
 their features (computed once per frame), and yields one
-:class:`WindowStep` per keyframe. With ``workers > 1`` the similarities of a
-window are computed by a pool of forked processes, each of which receives
-each frame once and owns its features; the result is identical to the serial
-run. :func:`extract_keyframes` runs the driver to the end, with a progress
+:class:`WindowStep` per keyframe. With ``workers > 1`` (or an executor,
+:mod:`kfcore.mapping.executor`) the similarities of a window are computed on
+worker slots — forked processes, or a Dask cluster's workers reading the
+frames from their files — each of which gets each frame once and owns its
+features; the result is identical to the serial run. :func:`extract_keyframes` runs the driver to the end, with a progress
 callback, a tqdm bar and a cancel flag.
 
 Modules: the rule is :mod:`kfcore.mapping.keyframe_selection`, one pair's
 summary :mod:`kfcore.mapping.pair_score`, the frame helpers
-:mod:`kfcore.mapping.frames`, the serial / process-pool scorers
+:mod:`kfcore.mapping.frames`, the serial / worker-slot scorers
 :mod:`kfcore.mapping.window_scorers`; this module is the extraction loop.
 """
 
@@ -46,7 +47,8 @@ from kfcore.mapping.frames import as_gray_uint8, iter_indexed_frames, single_thr
 from kfcore.mapping.keyframe_selection import KeyframeSelection, select_next_keyframe
 from kfcore.mapping.pair_score import PairScore
 from kfcore.mapping.params import LinkCheckParams
-from kfcore.mapping.window_scorers import _PoolScorer, _SerialScorer
+from kfcore.mapping.executor import as_executor, check_workers
+from kfcore.mapping.window_scorers import make_scorer
 from kfcore.matching.params import MatchParams
 
 __all__ = [
@@ -113,8 +115,7 @@ def _check_window_args(window, ratio, workers):
         raise ValueError(f"window must be a positive integer (frames), got {window!r}")
     if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0.0 < ratio <= 1.0:
         raise ValueError(f"ratio must be a number in (0, 1], got {ratio!r}")
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    check_workers(workers)
 
 
 def iter_windows(source, camera: Camera, params=None, *, window: int = 50, ratio: float = 0.5,
@@ -136,8 +137,10 @@ def iter_windows(source, camera: Camera, params=None, *, window: int = 50, ratio
         ``W``, frames compared with each keyframe.
     ratio : float
         The 0.5 of the rule.
-    workers : int
-        Processes computing the similarities of a window (1: this process).
+    workers : int or Executor
+        Processes computing the similarities of a window (1: this process), or
+        an :class:`kfcore.mapping.executor.Executor` whose worker slots do
+        (a Dask cluster's workers read the frames of an image folder themselves).
     min_keypoints : int, optional
         After a break, frames with fewer keypoints than this (flat or covered
         frames that can match nothing) are skipped before the next segment
@@ -190,10 +193,11 @@ def iter_windows(source, camera: Camera, params=None, *, window: int = 50, ratio
 
     threads = single_threaded_opencv()
     threads.__enter__()
+    executor = as_executor(workers)
     try:
-        scorer = _SerialScorer(camera, params) if workers == 1 else \
-            _PoolScorer(camera, params, workers)
+        scorer = make_scorer(camera, params, executor.__enter__(), source)
     except BaseException:
+        executor.__exit__(None, None, None)
         threads.__exit__(None, None, None)
         raise
     try:
@@ -256,8 +260,11 @@ def iter_windows(source, camera: Camera, params=None, *, window: int = 50, ratio
                 return
             k += 1
     finally:
-        scorer.close()
-        threads.__exit__(None, None, None)
+        try:
+            scorer.close()
+        finally:
+            executor.__exit__(None, None, None)
+            threads.__exit__(None, None, None)
 
 
 def _window_check(continuity: ContinuityCheck, sel) -> str | None:

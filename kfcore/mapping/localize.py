@@ -73,6 +73,7 @@ from kfcore.mapping.localization_evidence import (AMBIGUOUS, LOCALIZED, NOT_LOCA
                                                   relative_pose_covariance)
 from kfcore.mapping.params import LocalizerParams
 from kfcore.mapping.retrieval import VoteIndex
+from kfcore.matching.batch_matches import match_features_many
 from kfcore.matching.features import compute_features
 from kfcore.matching.match import align_match, complete_match, match, prepare_overlap
 from kfcore.matching.params import MatchParams
@@ -431,9 +432,12 @@ class Localizer:
             # falls below the best S found cannot win: its overlap stage or its subblock
             # search is skipped, or abandoned part-way (complete_match's must_reach)
             aligned = []
-            for i in indices:
+            # the descriptor matches of every keyframe with the frame in one search (the
+            # same matches as pair by pair: kfcore.matching.batch_matches)
+            many = match_features_many([self.features[i] for i in indices], feats, self.params)
+            for i, fm in zip(indices, many):
                 prep = align_match(None, None, self.camera, self.params,
-                                   features_a=self.features[i], features_b=feats)
+                                   features_a=self.features[i], features_b=feats, matches=fm)
                 aligned.append((int(i), prep))
                 preps[int(i)] = prep
             aligned.sort(key=lambda item: -item[1].result.n_ceiling_points)   # stable: votes

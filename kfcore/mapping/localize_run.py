@@ -1,5 +1,6 @@
 """Localizing a sequence of frames on a map: :class:`LocalizationRun`, :func:`localize_frames`
-(each frame independently, on ``workers`` processes, same result for any number) and
+(each frame independently, on ``workers`` processes or an executor's workers
+(:mod:`kfcore.mapping.executor`), same result for any number) and
 :func:`shortlist_recall` (how often the vote shortlist keeps the full comparison's choice).
 
 The per-frame work is :class:`kfcore.mapping.localize.Localizer`.
@@ -10,16 +11,15 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 import math
-import multiprocessing as mp
-import signal
 from typing import Callable
 
-import cv2
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
 from kfcore.io.tum import write_tum
+from kfcore.mapping.executor import (Executor, FrameReference, as_executor, check_workers,
+                                     frame_indices_of, frame_reference, select_frames)
 from kfcore.mapping.frames import iter_indexed_frames, single_threaded_opencv
 from kfcore.mapping.localization_evidence import AMBIGUOUS, LOCALIZED, NOT_LOCALIZED
 from kfcore.mapping.localize import FrameLocalization, Localizer
@@ -184,19 +184,12 @@ class LocalizationRun:
 
 
 # ----------------------------------------------------------------------------- many frames
-_WORKER_LOCALIZER: Localizer | None = None
-
-
-def _pool_init(localizer):  # pragma: no cover - child process
-    global _WORKER_LOCALIZER
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    cv2.setNumThreads(1)
-    _WORKER_LOCALIZER = localizer
-
-
-def _pool_localize(item):  # pragma: no cover - child process
-    idx, img = item
-    return _slim(_WORKER_LOCALIZER.localize(img, frame_index=idx))
+def _localize_item(localizer: Localizer, item) -> FrameLocalization:
+    """One frame's localization, where the executor runs it (``item``: index and image or file)."""
+    idx, frame = item
+    if isinstance(frame, FrameReference):
+        frame = localizer.check_frame(frame.read(idx), name=f"frame {idx}")
+    return _slim(localizer.localize(frame, frame_index=idx))
 
 
 def _slim(loc: FrameLocalization) -> FrameLocalization:
@@ -204,7 +197,19 @@ def _slim(loc: FrameLocalization) -> FrameLocalization:
     return loc
 
 
-def localize_frames(localizer: Localizer, source, *, timestamps=None, workers: int = 1,
+def _items(localizer, source, executor):
+    """``(index, image)`` pairs, or ``(index, FrameReference)`` for workers that read the files."""
+    if executor.distributed:
+        ref = frame_reference(source)
+        if ref is None:
+            raise ValueError("a Dask scheduler's workers read the frames from files: give an "
+                             "image folder (the frames of a video or in memory cannot be sent)")
+        return ((i, ref) for i in frame_indices_of(source))
+    return ((idx, localizer.check_frame(img, name=f"frame {idx}"))
+            for idx, img in iter_indexed_frames(source))
+
+
+def localize_frames(localizer: Localizer, source, *, timestamps=None, workers=1,
                     progress: Callable[[int, int | None], None] | None = None, cancel=None,
                     tqdm_bar: bool = False) -> LocalizationRun:
     """Localize every frame of a source independently.
@@ -217,19 +222,20 @@ def localize_frames(localizer: Localizer, source, *, timestamps=None, workers: i
     timestamps : callable or mapping or None
         Timestamp of a frame index (``timestamps[idx]`` / ``timestamps(idx)``);
         default: the frame index.
-    workers : int
-        Processes (forked, each with a copy of the localizer). The result is
-        the same as with one.
+    workers : int or Executor
+        Processes (forked, each with a copy of the localizer), or an
+        :class:`kfcore.mapping.executor.Executor` (a Dask cluster's workers
+        read the frames of an image folder themselves). The result is the
+        same as with one.
     progress, cancel, tqdm_bar
         ``progress(done, total)`` per frame; ``cancel.is_set()`` stops early
-        (``cancelled=True``); a tqdm bar.
+        (``cancelled=True``; pending tasks are cancelled); a tqdm bar.
 
     Returns
     -------
     LocalizationRun
     """
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    check_workers(workers)
     try:
         total = len(source)
     except TypeError:
@@ -238,33 +244,25 @@ def localize_frames(localizer: Localizer, source, *, timestamps=None, workers: i
     if tqdm_bar:
         bar = tqdm(total=total, unit="frame", desc="localize", dynamic_ncols=True)
 
-    def frames():
-        for idx, img in iter_indexed_frames(source):
-            yield idx, localizer.check_frame(img, name=f"frame {idx}")
-
     out: list[FrameLocalization] = []
     cancelled = False
-    pool = None
     try:
-        if workers == 1:
-            it = (_slim(localizer.localize(img, frame_index=idx)) for idx, img in frames())
-        else:
-            pool = mp.get_context("fork").Pool(workers, initializer=_pool_init,
-                                               initargs=(localizer,))
-            it = pool.imap(_pool_localize, frames(), chunksize=4)
-        for loc in it:
-            out.append(loc)
-            if bar is not None:
-                bar.update(1)
-            if progress is not None:
-                progress(len(out), total)
-            if cancel is not None and cancel.is_set():
-                cancelled = True
-                break
+        with as_executor(workers) as executor:
+            items = _items(localizer, source, executor)
+            results = executor.map(_localize_item, items, shared=localizer, chunksize=4)
+            try:
+                for loc in results:
+                    out.append(loc)
+                    if bar is not None:
+                        bar.update(1)
+                    if progress is not None:
+                        progress(len(out), total)
+                    if cancel is not None and cancel.is_set():
+                        cancelled = True
+                        break
+            finally:
+                results.close()          # cancels what is still pending
     finally:
-        if pool is not None:
-            pool.terminate()
-            pool.join()
         if bar is not None:
             bar.close()
     if not out and not cancelled:
@@ -365,7 +363,7 @@ def shortlist_recall(localizer: Localizer, source, *, every: int = 1, workers: i
     """Compare the shortlist against the full comparison on frames of a source.
 
     For every ``every``-th frame, all keyframes are matched (``workers``
-    processes); the frame counts as kept when the shortlist holds a keyframe
+    processes or an executor, as in :func:`localize_frames`); the frame counts as kept when the shortlist holds a keyframe
     whose ``S`` equals the full winner's (localized frames only).
     """
     if localizer.shortlist is None:
@@ -374,7 +372,9 @@ def shortlist_recall(localizer: Localizer, source, *, every: int = 1, workers: i
     full = copy.copy(localizer)
     full.shortlist = None
     full.settings = localizer.settings.replace(shortlist=None)
-    run = localize_frames(full, items, workers=workers, tqdm_bar=tqdm_bar)
+    by_file = isinstance(workers, Executor) and workers.distributed   # workers read the files
+    run = localize_frames(full, select_frames(source, [i for i, _ in items]) if by_file else items,
+                          workers=workers, tqdm_bar=tqdm_bar)
     kept, misses, ranks, same, diffs = 0, [], [], 0, []
     for j, (idx, img) in enumerate(items):
         if not run.localized[j]:

@@ -4,6 +4,14 @@
 (:class:`Mosaic`, with its documented world <-> pixel transform);
 :func:`keyframe_footprints` gives each keyframe's ceiling view on the floor
 plan; :func:`frame_coverage` says which study frames overlap some keyframe.
+
+An honest mosaic (issue 10): the poses of a segment that was never anchored to
+the map (:mod:`kfcore.mapping.chain`) are in a frame of their own, so drawing
+it with the others puts it on top of them at a meaningless place. The keyframes
+fall into *pose frames* (:func:`pose_frames`): the map's frame (the first
+segment and every segment anchored to it) and one frame per unanchored
+segment. :func:`make_mosaic` draws one pose frame only, by default the map's,
+and says in :attr:`Mosaic.left_out` which segments it left out.
 """
 
 from __future__ import annotations
@@ -16,9 +24,10 @@ import numpy as np
 
 from kfcore.camera import Camera, rotation
 from kfcore.keyframe_map import KeyframeMap
+from kfcore.mapping.health import map_health
 
-__all__ = ["Mosaic", "make_mosaic", "keyframe_footprints", "frame_coverage",
-           "MOSAIC_MEMORY_BUDGET", "MOSAIC_BYTES_PER_PIXEL"]
+__all__ = ["Mosaic", "make_mosaic", "keyframe_footprints", "frame_coverage", "pose_frames",
+           "frame_of_segment", "MOSAIC_MEMORY_BUDGET", "MOSAIC_BYTES_PER_PIXEL"]
 
 #: Largest memory :func:`make_mosaic` may take, bytes (1 GiB: a 8192 x 8192 mosaic).
 MOSAIC_MEMORY_BUDGET = 1 << 30
@@ -43,6 +52,36 @@ def _image_to_world_matrix(camera: Camera, pose) -> np.ndarray:
     to_world[:2, :2] = rotation(h)
     to_world[:2, 2] = (x, y)
     return to_world @ to_body
+
+
+def pose_frames(kmap: KeyframeMap) -> list[tuple[int, ...]]:
+    """The segments of a map grouped by the frame their poses are in.
+
+    Returns
+    -------
+    list of tuple of int
+        First the map's frame: the first segment and every segment anchored
+        to it (:func:`kfcore.mapping.health.map_health`); then one tuple per
+        unanchored segment, in segment order.
+    """
+    if not isinstance(kmap, KeyframeMap):
+        raise ValueError(f"pose_frames needs a KeyframeMap, got {type(kmap).__name__}")
+    segs = map_health(kmap).segments
+    main = tuple(int(s["segment"]) for s in segs if s["anchored"])
+    return [main] + [(int(s["segment"]),) for s in segs if not s["anchored"]]
+
+
+def frame_of_segment(kmap: KeyframeMap, segment: int) -> tuple[int, ...]:
+    """The segments whose poses are in the same frame as ``segment``'s (a ValueError when the
+    map has no such segment)."""
+    if isinstance(segment, bool) or not isinstance(segment, (int, np.integer)):
+        raise ValueError(f"segment must be an integer, got {segment!r}")
+    for group in pose_frames(kmap):
+        if int(segment) in group:
+            return group
+    known = sorted(int(s) for s in np.unique(kmap.segments))
+    raise ValueError(f"the map has no segment {segment} (its segments: "
+                     f"{', '.join(map(str, known))})")
 
 
 def keyframe_footprints(kmap: KeyframeMap) -> np.ndarray:
@@ -83,6 +122,13 @@ class Mosaic:
         World coordinates of the centre of pixel (0, 0).
     keyframes : numpy.ndarray
         Indices of the keyframes drawn.
+    segments : tuple of int
+        The segments drawn (all in one pose frame, :func:`pose_frames`).
+    left_out : tuple of int
+        The map's segments not drawn because their poses are in another frame
+        (empty when every keyframe is drawn).
+    n_left_out : int
+        Keyframes of ``left_out``.
     """
 
     image: np.ndarray
@@ -92,6 +138,18 @@ class Mosaic:
     x_min: float
     y_max: float
     keyframes: np.ndarray
+    segments: tuple = ()
+    left_out: tuple = ()
+    n_left_out: int = 0
+
+    @property
+    def warning(self) -> str | None:
+        """One line saying which segments were left out, or None."""
+        if not self.left_out:
+            return None
+        return (f"{len(self.left_out)} segment(s) ({self.n_left_out} keyframes) left out of "
+                f"the mosaic: segment(s) {', '.join(map(str, self.left_out))} are not anchored "
+                "to the drawn ones, their poses are in frames of their own")
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -139,7 +197,9 @@ def make_mosaic(kmap: KeyframeMap, *, metres_per_pixel: float | None = None,
     max_side : int
         Largest mosaic side, pixels.
     segments : iterable of int, optional
-        Segments to draw (default: all; segments of their own frame overlap).
+        Segments to draw, all in one pose frame (:func:`pose_frames`).
+        Default: the map's frame (the first segment and those anchored to
+        it); the segments left out are in :attr:`Mosaic.left_out`.
     margin_m : float
         Empty border around the keyframes, metres.
     memory_budget : int
@@ -156,18 +216,29 @@ def make_mosaic(kmap: KeyframeMap, *, metres_per_pixel: float | None = None,
     Raises
     ------
     ValueError
-        Not a map, no keyframe in ``segments``, a scale that is not a positive
+        Not a map, no keyframe in ``segments``, ``segments`` from different pose
+        frames (their poses cannot be drawn together), a scale that is not a positive
         number, ``max_side < 2``, or a mosaic over ``memory_budget`` (naming
         its size).
     """
     if not isinstance(kmap, KeyframeMap):
         raise ValueError(f"make_mosaic needs a KeyframeMap, got {type(kmap).__name__}")
     cam = kmap.camera
-    sel = np.arange(len(kmap))
-    if segments is not None:
-        sel = sel[np.isin(kmap.segments, list(segments))]
-        if sel.size == 0:
+    groups = pose_frames(kmap)
+    if segments is None:
+        drawn = groups[0]
+    else:
+        drawn = tuple(sorted({int(v) for v in segments}))
+        if not drawn or not np.isin(kmap.segments, drawn).any():
             raise ValueError(f"the map has no keyframes in segments {list(segments)}")
+        frames = {i for i, g in enumerate(groups) for v in drawn if v in g}
+        if len(frames) > 1:
+            raise ValueError(f"segments {list(drawn)} are in different pose frames (a segment "
+                             "not anchored to the map has poses of its own): draw them one "
+                             "frame at a time")
+    sel = np.flatnonzero(np.isin(kmap.segments, drawn))
+    left_out = tuple(int(v) for v in np.unique(kmap.segments) if int(v) not in drawn)
+    n_left_out = int(np.isin(kmap.segments, left_out).sum()) if left_out else 0
     if metres_per_pixel is None:
         sx, sy = cam.pixels_per_metre
         metres_per_pixel = 2.0 / (sx + sy)
@@ -191,7 +262,9 @@ def make_mosaic(kmap: KeyframeMap, *, metres_per_pixel: float | None = None,
             "metres_per_pixel (kf mosaic --scale) or a smaller max_side (--max-side)")
     mosaic = Mosaic(image=np.zeros((h, w), np.uint8), coverage=np.zeros((h, w), bool),
                     owner=np.full((h, w), -1, np.int32), metres_per_pixel=m,
-                    x_min=float(lo[0]), y_max=float(hi[1]), keyframes=sel)
+                    x_min=float(lo[0]), y_max=float(hi[1]), keyframes=sel,
+                    segments=tuple(int(v) for v in np.unique(kmap.segments[sel])),
+                    left_out=left_out, n_left_out=n_left_out)
     # Weight of a keyframe pixel: 1 at the principal point, falling towards the
     # border (walls and furniture are seen there, distorted).
     vv, uu = np.mgrid[0:cam.height, 0:cam.width].astype(np.float32)

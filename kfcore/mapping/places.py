@@ -165,8 +165,12 @@ class PlaceGraph:
         if fi.shape != pok.shape or fi.dtype.kind not in "iu":
             raise ValueError(f"frame_indices must be ({pok.size},) integers like place_of_keyframe, "
                              f"got shape {fi.shape} {fi.dtype}")
-        if pok.size > 1 and (np.diff(fi) <= 0).any():
-            raise ValueError("frame_indices must be strictly increasing")
+        if (fi < 0).any():
+            raise ValueError("frame_indices must be non-negative")
+        # they increase within each session of the map; a merged map's sessions each start
+        # again from their own video's frames, so the graph (which does not store the
+        # sessions) is not checked for order: check_map checks them against the map's
+        # keyframes, one by one
         n = len(self.places)
         if n == 0:
             raise ValueError("a place graph needs at least one place")
@@ -206,7 +210,11 @@ class PlaceGraph:
         return self
 
     def check_map(self, kmap: KeyframeMap) -> None:
-        """ValueError unless the graph was made for ``kmap`` (same keyframes)."""
+        """ValueError unless the graph was made for ``kmap`` (same keyframes).
+
+        The keyframes are compared by their source frame indices, in order (in a
+        merged map they increase within each session, :meth:`KeyframeMap.validate`).
+        """
         fi = np.asarray(kmap.frame_indices)
         if fi.shape != self.frame_indices.shape or not np.array_equal(fi, self.frame_indices):
             raise ValueError(f"the place graph was made for a map of {self.frame_indices.size} "

@@ -15,14 +15,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 import math
-import multiprocessing as mp
-import signal
 
-import cv2
 import numpy as np
 
 from kfcore.camera import Camera, compose, wrap_angle
 from kfcore.keyframe_map import MapLink
+from kfcore.mapping.executor import Executor, as_executor
 from kfcore.mapping.graph_solver import solve_pose_graph
 from kfcore.mapping.params import PoseGraphParams
 from kfcore.mapping.retrieval import VoteIndex
@@ -76,12 +74,9 @@ class PoseGraphResult:
     loop_errors: list = field(default_factory=list)
 
 
-# what the forked pair matchers read (set by _match_pairs around the pool)
-_PAIR_STATE = None
-
-
-def _match_one(pair):
-    images, feats, camera, params = _PAIR_STATE
+def _match_one(state, pair):
+    """One candidate pair's ``match`` summary, where the executor runs it."""
+    images, feats, camera, params = state
     i, j = pair
     res = match(images[i], images[j], camera, params, features_a=feats[i], features_b=feats[j])
     if res.relative_pose is None or res.fit is None:
@@ -90,23 +85,17 @@ def _match_one(pair):
             np.asarray(res.relative_pose, dtype=np.float64))
 
 
-def _pool_init_pairs():  # pragma: no cover - child process
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    cv2.setNumThreads(1)
+def _match_pairs(images, feats, camera, params, pairs, *, workers=1):
+    """``match`` summaries of keyframe pairs, serially or on the workers of an executor.
 
-
-def _match_pairs(images, feats, camera, params, pairs, *, workers: int = 1):
-    """``match`` summaries of keyframe pairs, serially or on forked processes."""
-    global _PAIR_STATE
-
-    _PAIR_STATE = (images, feats, camera, params)
-    try:
-        if workers <= 1 or len(pairs) < 8:
-            return [_match_one(p) for p in pairs]
-        with mp.get_context("fork").Pool(workers, initializer=_pool_init_pairs) as pool:
-            return pool.map(_match_one, pairs, chunksize=8)
-    finally:
-        _PAIR_STATE = None
+    ``workers``: a number of forked processes or an
+    :class:`kfcore.mapping.executor.Executor`; fewer than 8 pairs are matched here.
+    """
+    state = (images, {n: feats[n] for n in sorted({n for p in pairs for n in p})}, camera, params)
+    if len(pairs) < 8 or (not isinstance(workers, Executor) and workers <= 1):
+        return [_match_one(state, p) for p in pairs]
+    with as_executor(workers) as executor:
+        return list(executor.map(_match_one, pairs, shared=state, chunksize=8))
 
 
 def _segment_gauges(segments, anchor_links) -> list[int]:
@@ -262,8 +251,9 @@ def refine_poses(images, camera: Camera, params, poses, links, segments, *,
     pose_graph : PoseGraphParams, optional
     features : dict, optional
         Keyframe index -> precomputed features (filled with those computed).
-    workers : int
-        Forked processes for the candidate matches (same result).
+    workers : int or Executor
+        Forked processes for the candidate matches, or an executor
+        (:mod:`kfcore.mapping.executor`; same result).
     anchor_links : sequence of MapLink
         Verified links joining a later segment's first keyframe to an earlier one.
     find_closures : bool

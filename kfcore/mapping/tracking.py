@@ -8,6 +8,10 @@ follows a small set of pose *hypotheses* over the frames, in order (settings:
 - **motion model**: constant pose, with a gate that grows with the time since
   the hypothesis was last placed (``step_m`` / ``step_deg`` per second, plus
   half the localizer's place separation for the placement noise);
+- **places**: with the map's place graph (``places=``, ``kf places --write``),
+  a hypothesis compares only keyframes of its own place or of a place joined
+  to it, and a lost hypothesis is picked up only there: moves between rooms
+  follow the graph (a kidnap elsewhere is found by the global search);
 - **scoring**: each hypothesis matches the frame only against the
   ``candidates`` keyframes nearest to it (``Localizer.localize(candidates=)``,
   one subblock search, no search for another place: cheap); a placement
@@ -64,6 +68,7 @@ from kfcore.mapping.localization_evidence import (AMBIGUOUS, LOCALIZED, NOT_LOCA
 from kfcore.mapping.localize import FrameLocalization, Localizer
 from kfcore.mapping.localize_run import LocalizationRun, run_from_localizations
 from kfcore.mapping.params import TrackerParams
+from kfcore.mapping.places import PlaceGraph
 from kfcore.matching.features import compute_features
 
 __all__ = ["Hypothesis", "track_frames"]
@@ -104,6 +109,9 @@ class Hypothesis:
         ``cost - lost_cost``, never below 0); dropped beyond ``prune_margin``.
     recent : collections.deque
         ``S`` of its last five placements.
+    place : int or None
+        Index (in the map's :class:`kfcore.mapping.places.PlaceGraph`) of the
+        place of its last placement's keyframe; None without a place graph.
     """
 
     id: int
@@ -119,6 +127,7 @@ class Hypothesis:
     recent: deque = field(default_factory=lambda: deque(maxlen=5))
     support: dict = field(default_factory=dict)
     costs: dict = field(default_factory=dict)
+    place: int | None = None
 
 
 def _timestamp_function(timestamps):
@@ -138,8 +147,12 @@ def _timestamp_function(timestamps):
 class _Tracker:
     """The online part: hypotheses updated frame by frame (see the module docstring)."""
 
-    def __init__(self, localizer: Localizer, settings: TrackerParams):
+    def __init__(self, localizer: Localizer, settings: TrackerParams, places=None):
         self.loc = localizer
+        # with a place graph, a hypothesis moves only to its own place or a joined one
+        self.place_of_kf = None if places is None else np.asarray(places.place_of_keyframe,
+                                                                   np.int64)
+        self.reachable = None if places is None else places.adjacency()
         # the per-hypothesis comparisons need the best keyframe near it only: one subblock
         # search, no search for another place (the hypotheses are the other places)
         self.near_loc = copy.copy(localizer)
@@ -171,11 +184,18 @@ class _Tracker:
             return False
         return abs(math.degrees(float(wrap_angle(pose[2] - last_pose[2])))) <= turn
 
-    def explain(self, last_pose, last_time, idx, t, img, feats) -> FrameLocalization | None:
-        """The placement of a frame by the keyframes near ``last_pose``, if inside its gate."""
+    def explain(self, last_pose, last_time, idx, t, img, feats,
+                place: int | None = None) -> FrameLocalization | None:
+        """The placement of a frame by the keyframes near ``last_pose``, if inside its gate.
+
+        With a place graph and the hypothesis's ``place``, only keyframes of that
+        place or of a place joined to it are compared (moves follow the graph).
+        """
         d = np.hypot(*(self.positions - last_pose[:2]).T)
         order = np.argsort(d, kind="stable")
         near = order[d[order] <= self.s.search_radius_m + self.gate(last_time, t)[0]]
+        if place is not None and self.reachable is not None:
+            near = near[self.reachable[place, self.place_of_kf[near]]]
         near = near[:self.s.candidates]
         if near.size == 0:
             return None
@@ -208,8 +228,22 @@ class _Tracker:
                        runner_up_pose=loc.guess_pose, covariance=None,
                        n_ceiling_points=loc.n_ceiling_points)
 
-    @staticmethod
-    def support(hyp: Hypothesis, row: int, t: float, loc: FrameLocalization):
+    def place_of(self, loc: FrameLocalization) -> int | None:
+        """The place of a placement's keyframe (None without a place graph)."""
+        if self.place_of_kf is None or loc.keyframe is None:
+            return None
+        return int(self.place_of_kf[int(loc.keyframe)])
+
+    def follows_graph(self, place: int | None, loc: FrameLocalization) -> bool:
+        """Whether a move from ``place`` to ``loc``'s place follows the place graph
+        (always without a graph or a place)."""
+        to = self.place_of(loc)
+        if place is None or to is None:
+            return True
+        return bool(self.reachable[place, to])
+
+    def support(self, hyp: Hypothesis, row: int, t: float, loc: FrameLocalization):
+        hyp.place = self.place_of(loc)
         hyp.support[row] = loc
         hyp.pose = np.asarray(loc.guess_pose, np.float64)
         hyp.covariance = loc.covariance
@@ -223,7 +257,8 @@ class _Tracker:
 
     def spawn(self, row: int, t: float, loc: FrameLocalization, *, score: float) -> Hypothesis:
         hyp = Hypothesis(id=len(self.all), pose=np.asarray(loc.guess_pose, np.float64),
-                         covariance=loc.covariance, last_time=t, born=row, score=score)
+                         covariance=loc.covariance, last_time=t, born=row, score=score,
+                         place=self.place_of(loc))
         hyp.support[row] = loc
         self.all.append(hyp)
         self.alive.append(hyp)
@@ -232,12 +267,12 @@ class _Tracker:
     def backtrack(self, hyp: Hypothesis) -> None:
         """Follow a new competitor back over the recent frames (it may have been there all
         along: its twin was tracked alone), while it explains them."""
-        pose, when = hyp.pose, hyp.last_time
+        pose, when, place = hyp.pose, hyp.last_time, hyp.place
         misses = 0
         for row, idx, t, img, feats in reversed(self.recent):
             if row >= hyp.born:
                 continue
-            loc = self.explain(pose, when, idx, t, img, feats)
+            loc = self.explain(pose, when, idx, t, img, feats, place)
             if loc is None:
                 misses += 1
                 if misses >= self.s.max_misses:
@@ -249,7 +284,7 @@ class _Tracker:
             hyp.support[row] = loc
             hyp.costs[row] = self.cost(loc, self.s_best.get(row, 0.0))
             hyp.born = row
-            pose, when = np.asarray(loc.guess_pose, np.float64), t
+            pose, when, place = np.asarray(loc.guess_pose, np.float64), t, self.place_of(loc)
 
     def cost(self, loc: FrameLocalization | None, s_best: float) -> float:
         if loc is None:
@@ -273,7 +308,7 @@ class _Tracker:
         with single_threaded_opencv():
             feats = compute_features(img, self.loc.params)
         for hyp in self.alive:
-            loc = self.explain(hyp.pose, hyp.last_time, idx, t, img, feats)
+            loc = self.explain(hyp.pose, hyp.last_time, idx, t, img, feats, hyp.place)
             if loc is not None:
                 self.support(hyp, row, t, loc)
         explained = [h for h in self.alive if row in h.support]
@@ -302,7 +337,8 @@ class _Tracker:
                     continue                                # a hypothesis holds that place
                 placed = self.placed(found, pose, s, kf, runner)
                 lost = [h for h in self.alive if row not in h.support
-                        and self.inside(h.pose, h.last_time, pose, t)]
+                        and self.inside(h.pose, h.last_time, pose, t)
+                        and self.follows_graph(h.place, placed)]
                 if lost:                                    # its keyframes missed: the same track
                     self.support(lost[0], row, t, placed)
                 else:
@@ -436,7 +472,7 @@ def _frame_result(row, loc_global, hyps, through, settings, fallback) -> tuple:
 
 
 def track_frames(localizer: Localizer, source, *, timestamps=None,
-                 settings: TrackerParams = TrackerParams(),
+                 settings: TrackerParams = TrackerParams(), places=None,
                  progress: Callable[[int, int | None], None] | None = None, cancel=None,
                  tqdm_bar: bool = False) -> LocalizationRun:
     """Localize the frames of a sequence by tracking pose hypotheses (module docstring).
@@ -452,6 +488,11 @@ def track_frames(localizer: Localizer, source, *, timestamps=None,
         Seconds of a frame index (``timestamps[idx]`` / ``timestamps(idx)``);
         default: the frame index. The gates and the cost of a kidnap use them.
     settings : TrackerParams
+    places : kfcore.mapping.places.PlaceGraph, optional
+        The map's rooms and corridors (``kf places --write``): a hypothesis then
+        moves only within its place or into a place the graph joins to it (a
+        move through a wall is not a move; a kidnap still starts a new
+        hypothesis through the global search).
     progress, cancel, tqdm_bar
         ``progress(done, total)`` per frame; ``cancel.is_set()`` stops early
         (``cancelled=True``, the frames so far decided); a tqdm bar.
@@ -460,21 +501,26 @@ def track_frames(localizer: Localizer, source, *, timestamps=None,
     -------
     LocalizationRun
         As :func:`kfcore.mapping.localize_run.localize_frames`, plus
-        ``hypotheses``, ``resolved_by_track``, ``global_search`` per frame and
-        ``tracker_settings``. Decided after the last frame: an online user
+        ``hypotheses``, ``resolved_by_track``, ``global_search``, ``track`` (the
+        hypothesis of the cheapest path, -1 lost) per frame, ``tracker_settings``
+        and ``place_graph_used``. Decided after the last frame: an online user
         would see a frame ambiguous until the path decides.
     """
     if not isinstance(localizer, Localizer):
         raise ValueError(f"track_frames needs a Localizer, got {type(localizer).__name__}")
     if not isinstance(settings, TrackerParams):
         raise ValueError(f"settings must be a TrackerParams, got {type(settings).__name__}")
+    if places is not None:
+        if not isinstance(places, PlaceGraph):
+            raise ValueError(f"places must be a PlaceGraph, got {type(places).__name__}")
+        places.check_map(localizer.kmap)
     stamp = _timestamp_function(timestamps)
     try:
         total = len(source)
     except TypeError:
         total = None
     bar = tqdm(total=total, unit="frame", desc="track", dynamic_ncols=True) if tqdm_bar else None
-    tracker = _Tracker(localizer, settings)
+    tracker = _Tracker(localizer, settings, places)
     rows = []           # (frame index, timestamp, global localization or None, searched, alive)
     cancelled = False
     last_t = -math.inf
@@ -520,4 +566,7 @@ def track_frames(localizer: Localizer, source, *, timestamps=None,
     result.resolved_by_track = np.array(resolved, bool)
     result.global_search = np.array([r[3] for r in rows], bool)
     result.tracker_settings = settings.to_dict()
+    result.place_graph_used = places is not None
+    # the hypothesis of the cheapest path through each frame (-1: the lost state)
+    result.track = np.array([min(costs, key=costs.get) for costs in through], np.int64)
     return result

@@ -26,6 +26,12 @@ from kfcore.matching.overlap import (  # noqa: F401
 from kfcore.matching.params import (  # noqa: F401
     MatchParams, FEATURE_TYPES, MATCHERS, SAD_METHODS,
 )
+from kfcore.matching.rectify import (  # noqa: F401
+    Rectifier, rectifier_for, level_homography,
+)
+from kfcore.matching.batch_matches import (  # noqa: F401
+    match_features_many, batched_matching_applies,
+)
 from kfcore.matching.rigid_fit import (  # noqa: F401
     RigidFit, fit_rigid, fit_rigid_robust,
 )
@@ -50,8 +56,10 @@ from kfcore.matching.trust import (  # noqa: F401
 )
 
 __all__ = [
+    "Rectifier", "rectifier_for", "level_homography",
     "CeilingPoints", "find_ceiling_points", "isotropic_offsets", "greedy_consistent_set", "Features",
-    "FeatureMatches", "compute_features", "match_features", "to_gray_float", "working_size",
+    "FeatureMatches", "compute_features", "match_features", "match_features_many",
+    "batched_matching_applies", "to_gray_float", "working_size",
     "working_image", "check_same_size", "check_frame_matches_camera", "read_frame", "MIN_SIDE",
     "MatchResult", "PreparedMatch", "align_match", "complete_match", "match",
     "prepare_match", "prepare_overlap", "working_camera", "mismatch_threshold", "classify_blocks",

@@ -3,6 +3,16 @@
 Features are computed once per frame (:func:`compute_features`) and reused for
 every comparison that frame takes part in: :class:`Features` keeps the working
 gray image, so :func:`kfcore.match` needs nothing else from the frame.
+
+Dark and low-contrast frames (issue 10): a working image whose gray levels
+spread less than ``MatchParams.contrast_floor`` is stretched to that spread
+(:func:`normalise_contrast`) before anything else, and the stretched image is
+also what the subblock stage compares (two dim frames of a pair then have the
+same spread, whatever their exposures; an exposure step between well-lit
+frames is taken out at the subblock stage, :mod:`kfcore.matching.subblocks`). A detector
+that finds fewer than ``MatchParams.min_keypoints`` keypoints is run again
+with a lower threshold (:func:`detect_adaptive`). Both leave a well-lit,
+textured frame exactly as it was.
 """
 
 from __future__ import annotations
@@ -17,7 +27,15 @@ from kfcore.matching.images import to_gray_float, working_image
 from kfcore.matching.params import MatchParams
 from kfcore.matching.sad_tables import ImageTables
 
-__all__ = ["Features", "FeatureMatches", "compute_features", "match_features"]
+__all__ = ["Features", "FeatureMatches", "ContrastNormalisation", "normalise_contrast",
+           "gray_spread", "detect_adaptive", "compute_features", "match_features"]
+
+#: Percentiles whose difference is a frame's spread of gray levels (:func:`gray_spread`).
+SPREAD_PERCENTILES = (1.0, 99.0)
+#: At most this many lower thresholds are tried by :func:`detect_adaptive` for SIFT.
+SIFT_THRESHOLD_STEPS = 4
+#: OpenCV's default SIFT contrast threshold (the first one tried).
+SIFT_CONTRAST_THRESHOLD = 0.04
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,6 +64,13 @@ class Features:
     image_u8 : ndarray, (H, W) uint8
         ``image`` rounded to uint8 (what the detector saw, and what the
         subblock stage compares).
+    contrast : ContrastNormalisation or None
+        The spread of the frame's gray levels and the stretch applied to it
+        (gain 1 when it was left as it was); None when not recorded.
+    detector_threshold : float or None
+        The detector threshold that gave these keypoints (ORB: FAST threshold
+        in gray levels; SIFT: contrast threshold); lower than the parameters'
+        when :func:`detect_adaptive` had to lower it.
 
     ``search_tables`` (the :class:`kfcore.matching.sad_tables.ImageTables` of ``image_u8``)
     and ``hamming_rows`` (the descriptors as the Hamming search reads them)
@@ -62,6 +87,8 @@ class Features:
     frame_shape: tuple[int, int]
     feature_key: tuple
     image_u8: np.ndarray | None = None
+    contrast: "ContrastNormalisation | None" = None
+    detector_threshold: float | None = None
 
     def __post_init__(self):
         if self.image_u8 is None:
@@ -140,10 +167,140 @@ class FeatureMatches:
         return iter((self.pairs, self.distances))
 
 
-def _detector(params: MatchParams):
+@dataclass(frozen=True)
+class ContrastNormalisation:
+    """What :func:`normalise_contrast` found and did.
+
+    Attributes
+    ----------
+    low, high : int
+        The 1st and 99th percentiles of the working image's gray levels.
+    spread : int
+        ``high - low``.
+    gain : float
+        The stretch (1.0: the image was left as it was).
+    blank : bool
+        The spread was below ``MatchParams.blank_spread``: sensor noise only.
+    """
+
+    low: int
+    high: int
+    spread: int
+    gain: float
+    blank: bool = False
+
+    @property
+    def applied(self) -> bool:
+        return self.gain != 1.0
+
+
+def gray_spread(image_u8: np.ndarray) -> tuple[int, int]:
+    """The 1st and 99th percentiles of a uint8 image (the lowest gray level reaching each share).
+
+    Read off the histogram: exact, and fast on a working image.
+    """
+    img = np.asarray(image_u8)
+    if img.dtype != np.uint8 or img.size == 0:
+        raise ValueError(f"gray_spread needs a non-empty uint8 image, got {img.dtype} {img.shape}")
+    cum = np.cumsum(np.bincount(img.ravel(), minlength=256))
+    lo_q, hi_q = SPREAD_PERCENTILES
+    low = int(np.searchsorted(cum, lo_q / 100.0 * img.size))
+    high = int(np.searchsorted(cum, hi_q / 100.0 * img.size))
+    return low, high
+
+
+def normalise_contrast(work: np.ndarray, image_u8: np.ndarray, floor: float,
+                       blank: float = 0.0
+                       ) -> tuple[np.ndarray, np.ndarray, ContrastNormalisation]:
+    """Stretch a dark or low-contrast working image to the spread ``floor``.
+
+    Parameters
+    ----------
+    work : ndarray, (H, W) float32
+        The working image, gray levels 0-255.
+    image_u8 : ndarray, (H, W) uint8
+        ``work`` rounded (its percentiles are read there).
+    floor : float
+        ``MatchParams.contrast_floor``; 0 leaves every image as it is.
+    blank : float
+        ``MatchParams.blank_spread``: an image whose spread is below this is
+        blank (sensor noise only) and left as it is.
+
+    Returns
+    -------
+    work, image_u8 : ndarray
+        The inputs themselves (the same objects) when the spread ``high - low``
+        of the 1st and 99th percentiles is at least ``floor``, or below
+        ``blank``, or zero (a flat image has nothing to stretch); otherwise ``low + (work - low) * g``
+        with ``g = floor / spread``, clipped to 0-255, and its rounding.
+    ContrastNormalisation
+        The percentiles, the spread and the gain ``g`` (1.0 when untouched).
+    """
+    low, high = gray_spread(image_u8)
+    spread = high - low
+    is_blank = spread < blank
+    if floor <= 0 or spread >= floor or spread <= 0 or is_blank:
+        return work, image_u8, ContrastNormalisation(low, high, spread, 1.0, is_blank)
+    gain = float(floor) / spread
+    out = (work - np.float32(low)) * np.float32(gain) + np.float32(low)
+    np.clip(out, 0.0, 255.0, out=out)
+    out = np.ascontiguousarray(out, dtype=np.float32)
+    return out, np.clip(np.rint(out), 0, 255).astype(np.uint8), \
+        ContrastNormalisation(low, high, spread, gain)
+
+
+def _detector(params: MatchParams, threshold=None):
     if params.feature_type == "orb":
-        return cv2.ORB_create(nfeatures=params.n_features, fastThreshold=params.fast_threshold)
-    return cv2.SIFT_create(nfeatures=params.n_features)
+        return cv2.ORB_create(nfeatures=params.n_features,
+                              fastThreshold=params.fast_threshold if threshold is None
+                              else int(threshold))
+    if threshold is None:
+        return cv2.SIFT_create(nfeatures=params.n_features)
+    return cv2.SIFT_create(nfeatures=params.n_features, contrastThreshold=float(threshold))
+
+
+def _lower_thresholds(params: MatchParams) -> list:
+    """The thresholds :func:`detect_adaptive` tries after the parameters' own."""
+    if params.feature_type == "orb":
+        out, t = [], params.fast_threshold
+        while t > 1:
+            t = max(1, t // 2)
+            out.append(t)
+        return out
+    return [SIFT_CONTRAST_THRESHOLD / 2 ** k for k in range(1, SIFT_THRESHOLD_STEPS + 1)]
+
+
+def detect_adaptive(img8: np.ndarray, params: MatchParams, *, lower: bool = True):
+    """Keypoints and descriptors of a uint8 image, lowering the threshold when they are too few.
+
+    The detector runs with the parameters' threshold first; when it finds
+    fewer than ``min(params.min_keypoints, params.n_features)`` keypoints it
+    runs again with each lower threshold of :func:`_lower_thresholds` until it
+    finds that many. The run with the most keypoints is kept (the first on a
+    tie, so a frame that reached the target at once is untouched). ``lower =
+    False`` (a blank frame) runs the first threshold only.
+
+    Returns
+    -------
+    keypoints : tuple of cv2.KeyPoint
+    descriptors : ndarray or None
+    threshold : float
+        The threshold of the kept run.
+    """
+    first = float(params.fast_threshold) if params.feature_type == "orb" \
+        else SIFT_CONTRAST_THRESHOLD
+    kps, desc = _detector(params).detectAndCompute(img8, None)
+    best = (kps, desc, first)
+    target = min(params.min_keypoints, params.n_features)
+    if len(kps) >= target or not lower:
+        return best
+    for t in _lower_thresholds(params):
+        kps, desc = _detector(params, t).detectAndCompute(img8, None)
+        if len(kps) > len(best[0]):
+            best = (kps, desc, float(t))
+        if len(kps) >= target:
+            break
+    return best
 
 
 def compute_features(frame, params: MatchParams | None = None, *, name: str = "frame") -> Features:
@@ -154,8 +311,9 @@ def compute_features(frame, params: MatchParams | None = None, *, name: str = "f
     frame : array_like
         Gray or colour image, uint8 or float (see :mod:`kfcore.matching.images`).
     params : MatchParams, optional
-        ``feature_type``, ``n_features``, ``fast_threshold`` and
-        ``working_width`` are used. Defaults to ``MatchParams()``.
+        ``feature_type``, ``n_features``, ``fast_threshold``,
+        ``working_width``, ``contrast_floor`` and ``min_keypoints`` are used.
+        Defaults to ``MatchParams()``.
     name : str
         What to call the frame in error messages.
 
@@ -173,7 +331,9 @@ def compute_features(frame, params: MatchParams | None = None, *, name: str = "f
     gray = to_gray_float(frame, name=name)
     work = working_image(gray, params.working_width)
     img8 = np.clip(np.rint(work), 0, 255).astype(np.uint8)
-    kps, desc = _detector(params).detectAndCompute(img8, None)
+    work, img8, contrast = normalise_contrast(work, img8, params.contrast_floor,
+                                              params.blank_spread)
+    kps, desc, threshold = detect_adaptive(img8, params, lower=not contrast.blank)
     n = len(kps)
     if n:
         keypoints = np.array([kp.pt for kp in kps], dtype=np.float64)
@@ -188,7 +348,8 @@ def compute_features(frame, params: MatchParams | None = None, *, name: str = "f
     return Features(keypoints=keypoints, descriptors=desc, response=response, size=size,
                     image=work, scale=work.shape[1] / gray.shape[1],
                     frame_shape=(int(gray.shape[0]), int(gray.shape[1])),
-                    feature_key=params.feature_key, image_u8=img8)
+                    feature_key=params.feature_key, image_u8=img8, contrast=contrast,
+                    detector_threshold=threshold)
 
 
 def _empty_matches() -> FeatureMatches:

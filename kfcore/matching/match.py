@@ -299,11 +299,15 @@ def prepare_match(frame_a, frame_b, camera: Camera, params: MatchParams | None =
 
 def align_match(frame_a, frame_b, camera: Camera, params: MatchParams | None = None, *,
                 features_a: Features | None = None,
-                features_b: Features | None = None) -> PreparedMatch:
+                features_b: Features | None = None,
+                matches: FeatureMatches | None = None) -> PreparedMatch:
     """The stages of :func:`match` up to the rigid fit (descriptor matches, ceiling points).
 
     No pixel is warped yet; :func:`prepare_overlap` (or :func:`complete_match`
-    directly) goes on from here. Same parameters and errors as :func:`match`.
+    directly) goes on from here. Same parameters and errors as :func:`match`;
+    ``matches`` are the descriptor matches of the two feature sets when already
+    found (:func:`kfcore.matching.batch_matches.match_features_many`), else
+    :func:`kfcore.matching.features.match_features` finds them.
     """
     params = MatchParams() if params is None else params
     if not isinstance(params, MatchParams):
@@ -317,7 +321,7 @@ def align_match(frame_a, frame_b, camera: Camera, params: MatchParams | None = N
         raise ValueError(f"working images of A {fa.image.shape} and B {fb.image.shape} do not "
                          f"match the working camera ({wcam.height}, {wcam.width})")
 
-    fm: FeatureMatches = match_features(fa, fb, params)
+    fm: FeatureMatches = match_features(fa, fb, params) if matches is None else matches
     if len(fm) > params.max_matches:
         best = np.sort(np.argsort(fm.distances, kind="stable")[:params.max_matches])
         fm = FeatureMatches(fm.pairs[best], fm.distances[best])
@@ -419,7 +423,7 @@ def complete_match(prepared: PreparedMatch, *,
         overlap, fb.image_u8, block_shape=params.block_shape, search_radius=params.search_radius,
         sad_method=params.sad_method, texture_threshold=params.texture_threshold,
         searchable=prepared.searchable, stop=stop, stop_after=stop_after,
-        tables_b=fb.search_tables)
+        tables_b=fb.search_tables, exposure_tolerance=params.exposure_tolerance)
     if rebuilt is None:
         return None
     blocks, rebuilt, rebuilt_mask = rebuilt

@@ -113,6 +113,29 @@ class MatchParams(Parameters):
     min_bunched_support : float
         The share ``N_k / K`` (as ``min_support``) a fit carried by bunched
         ceiling points needs; below it S = 0.
+    contrast_floor : float
+        Dark and low-contrast frames (:func:`kfcore.matching.features.normalise_contrast`):
+        a working image whose spread of gray levels (99th minus 1st
+        percentile) is below this is stretched linearly, about its 1st
+        percentile, to exactly this spread before its features are detected
+        and its subblocks compared. Frames at or above it are untouched (well-lit
+        frames keep their bytes), and the stretch is continuous at the floor
+        (a frame just below it is stretched by just over 1). 0 turns it off.
+    blank_spread : float
+        A working image whose spread is below this is blank (a covered lens,
+        the lights off: sensor noise only). It is neither stretched nor
+        searched with a lowered threshold, so its noise gives no keypoints.
+    exposure_tolerance : float or None
+        When B is brighter or darker than warped A over their overlap by more
+        than this gain (0.15: 15 %), A's blocks are brought to B's exposure
+        before the SAD search (:func:`kfcore.matching.subblocks.exposure_match`);
+        ``None`` never. Frames of about the same exposure are untouched.
+    min_keypoints : int
+        When the detector finds fewer keypoints than this, its threshold is
+        lowered step by step (ORB: the FAST threshold halved, down to 1; SIFT:
+        the contrast threshold halved, at most 4 times) until it finds this
+        many or cannot go lower; the most keypoints found are kept. Frames that
+        reach it at the first try are untouched. 0 turns it off.
     """
 
     _whole_floats_are_integers = True       # 16.0 from a YAML file is the integer 16
@@ -143,8 +166,13 @@ class MatchParams(Parameters):
     support_correlation: float = number(0.8, low=-1.0, high=1.0)
     min_ceiling_spread: float = number(0.2, low=0.0, high=1.0)
     min_bunched_support: float = number(0.10, low=0.0, high=1.0)
+    contrast_floor: float = number(48.0, low=0.0, high=255.0, unit="gray levels")
+    blank_spread: float = number(10.0, low=0.0, high=255.0, unit="gray levels")
+    min_keypoints: int = number(100, low=0, integer=True)
+    exposure_tolerance: float | None = number(0.15, low=0.0, high=1.0, none_means="never")
 
     @property
     def feature_key(self) -> tuple:
         """The fields that determine a frame's features (cached features must agree)."""
-        return (self.feature_type, self.n_features, self.fast_threshold, self.working_width)
+        return (self.feature_type, self.n_features, self.fast_threshold, self.working_width,
+                self.contrast_floor, self.blank_spread, self.min_keypoints)

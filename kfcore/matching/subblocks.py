@@ -8,6 +8,13 @@ only positions fully inside the overlap (B's overlap region ``B_L`` of eq. 20),
 within ``search_radius`` (or exhaustively). Placing every searched block at its
 matched position gives the rebuilt overlap region of A.
 
+Exposure (issue 10): when B is brighter or darker than warped A over the
+overlap by more than ``exposure_tolerance`` (the ratio of their gray-level
+spreads, :func:`exposure_match`), A's blocks are brought to B's exposure by
+that gain and offset before the SAD search (SAD compares gray levels, so a
+30 % exposure step between two frames would otherwise shift the minimum of
+many blocks). Frames of the same exposure are searched as they are.
+
 Each block gets a status: ``"excluded"`` here (with ``excluded_reason``
 ``"outside"``, ``"flat"`` or ``"no candidate"``) or ``"searched"``;
 :func:`kfcore.matching.mismatch.classify_blocks` turns ``"searched"`` into
@@ -18,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import functools
+import math
 
 import cv2
 import numpy as np
@@ -28,7 +36,16 @@ from kfcore.matching.sad_inputs import candidate_positions_ok, window_view
 from kfcore.matching.sad_tables import ImageTables
 
 __all__ = ["Subblocks", "SearchableBlocks", "block_grid", "rebuild_subblocks", "searchable_blocks",
-           "gather_blocks", "STATUSES"]
+           "gather_blocks", "exposure_match", "STATUSES", "EXPOSURE_PERCENTILES",
+           "EXPOSURE_MIN_CORRELATION", "EXPOSURE_AGREEMENT"]
+
+#: Percentiles of the overlap's gray levels whose spread gives the exposure gain.
+EXPOSURE_PERCENTILES = (5.0, 95.0)
+#: Smallest Pearson correlation of warped A and B over the overlap for the exposure match (true
+#: overlaps: 0.70-0.98 on the simulator and the real pairs; the wrong fit pg2/pg5: 0.31).
+EXPOSURE_MIN_CORRELATION = 0.5
+#: Largest relative disagreement of the median ratio with the spread gain of an exposure step.
+EXPOSURE_AGREEMENT = 0.15
 
 STATUSES = ("matched", "mismatched", "excluded", "searched")
 
@@ -67,6 +84,9 @@ class Subblocks:
         Search radius used (None = exhaustive).
     method : str
         SAD method used.
+    exposure : (float, float) or None
+        ``(gain, offset)`` applied to warped A's gray levels before the search
+        (:func:`exposure_match`), None when A was searched as it was.
     """
 
     grid_shape: tuple[int, int]
@@ -82,6 +102,7 @@ class Subblocks:
     threshold: np.ndarray
     radius: int | None
     method: str
+    exposure: tuple | None = None
 
     def __len__(self) -> int:
         return int(self.origins.shape[0])
@@ -223,11 +244,64 @@ def searchable_blocks(overlap: Overlap, *, block_shape=(16, 16),
 _SPREAD = 5
 
 
+def _percentiles_u8(values: np.ndarray, qs) -> np.ndarray:
+    """Percentiles of uint8 values (the lowest gray level reaching each share), off the histogram."""
+    cum = np.cumsum(np.bincount(values, minlength=256))
+    return np.searchsorted(cum, np.asarray(qs, np.float64) / 100.0 * values.size).astype(
+        np.float64)
+
+
+def exposure_match(warped_u8: np.ndarray, image_b_u8: np.ndarray, mask: np.ndarray, *,
+                   tolerance: float = 0.0) -> tuple[float, float] | None:
+    """Gain and offset that bring warped A's gray levels to B's over the overlap.
+
+    ``gain`` is the ratio of the spreads (:data:`EXPOSURE_PERCENTILES`) of B
+    and of warped A over ``mask`` (read on every other row and column),
+    ``offset`` makes their medians agree:
+    ``B ~ gain * A + offset``. Moments of the two histograms, not a regression
+    of B on A, so a slight misalignment does not shrink the gain.
+
+    Returns None when the overlap is empty, A's spread is zero, the gain is
+    within ``tolerance`` of 1, the ratio of the medians disagrees with the gain
+    by more than :data:`EXPOSURE_AGREEMENT` (a change of content, not of
+    exposure), or the two overlaps do not look alike (Pearson
+    correlation of their pixels below :data:`EXPOSURE_MIN_CORRELATION`: the
+    fit is wrong or the content differs, and a gain would only make unrelated
+    blocks look alike).
+    """
+    # every other row and column: a quarter of the pixels give the same histogram moments
+    sub = mask[::2, ::2]
+    a = warped_u8[::2, ::2][sub]
+    if a.size == 0:
+        return None
+    b = image_b_u8[::2, ::2][sub]
+    lo, hi = EXPOSURE_PERCENTILES
+    pa = _percentiles_u8(a, [lo, 50.0, hi])
+    pb = _percentiles_u8(b, [lo, 50.0, hi])
+    if pa[2] - pa[0] <= 0:
+        return None
+    gain = float((pb[2] - pb[0]) / (pa[2] - pa[0]))
+    if abs(gain - 1.0) <= tolerance or pa[1] <= 0 or pb[1] <= 0:
+        return None
+    # an exposure step scales every gray level: the medians must change by the same gain (the
+    # spreads of two views of a scene also differ when a lamp or a wall enters one of them,
+    # their medians hardly: 0.45-1.22 against 0.99-1.06 on the tiny building)
+    if abs(math.log(float(pb[1] / pa[1]) / gain)) > math.log(1.0 + EXPOSURE_AGREEMENT):
+        return None
+    step = max(1, a.size // 50000)                       # the correlation of a sample
+    av, bv = a[::step].astype(np.float64), b[::step].astype(np.float64)
+    if av.std() == 0 or bv.std() == 0 or \
+            float(np.corrcoef(av, bv)[0, 1]) < EXPOSURE_MIN_CORRELATION:
+        return None
+    return gain, float(pb[1] - gain * pa[1])
+
+
 def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16, 16),
                       search_radius: int | None = 8, sad_method: str = "fast",
                       texture_threshold: float = 4.0,
                       searchable: SearchableBlocks | None = None,
                       stop=None, stop_after=(), tables_b: ImageTables | None = None,
+                      exposure_tolerance: float | None = None,
                       ) -> tuple[Subblocks, np.ndarray, np.ndarray] | None:
     """Match the blocks of A's overlap region into B's, and rebuild A's overlap.
 
@@ -263,6 +337,11 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
     tables_b : kfcore.matching.sad_tables.ImageTables, optional
         The search tables of ``image_b`` when it is uint8 and they are already
         computed (:attr:`kfcore.matching.features.Features.search_tables`); ignored otherwise.
+    exposure_tolerance : float or None
+        When the gain of :func:`exposure_match` differs from 1 by more than
+        this (and the overlaps correlate), warped A's blocks are searched at B's exposure
+        (``clip(gain * A + offset)``, recorded in ``Subblocks.exposure``);
+        None (default) never.
 
     Returns
     -------
@@ -303,6 +382,12 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
     searched = np.zeros(k, dtype=bool)
     idx = np.flatnonzero(todo)
     b8 = _as_uint8(image_b)
+    exposure = None
+    if exposure_tolerance is not None and idx.size:
+        exposure = exposure_match(a8, b8, mask, tolerance=exposure_tolerance)
+        if exposure is not None:
+            a8 = np.clip(np.rint(a8.astype(np.float32) * np.float32(exposure[0])
+                                 + np.float32(exposure[1])), 0, 255).astype(np.uint8)
     if idx.size:
         if tables_b is not None and tables_b.image is not b8:
             tables_b = None
@@ -353,5 +438,5 @@ def rebuild_subblocks(overlap: Overlap, image_b: np.ndarray, *, block_shape=(16,
                        displacement=displacement, sad=sad, texture=texture, inside=inside,
                        searched=searched, status=status,
                        excluded_reason=reason, threshold=np.full((k, 2), np.nan),
-                       radius=search_radius, method=sad_method)
+                       radius=search_radius, method=sad_method, exposure=exposure)
     return blocks, rebuilt, rebuilt_mask

@@ -1,7 +1,10 @@
 """Image nuisances of the simulator, each a parameter, all driven by one seed.
 
 Sensor noise, exposure (illumination) drift, motion blur from the speed
-between frames, and a moving occluder (a person walking past the robot). The
+between frames, a moving occluder (a person walking past the robot), a dim
+or low-contrast camera (``brightness``, ``contrast``: a dark corridor, a
+washed-out sensor) and a blackout (the lens covered, the lights off: frames
+that show nothing but sensor noise, which break the map's chain). The
 random draws of frame ``i`` come from ``numpy.random.default_rng([seed, i])``,
 so any frame can be rendered alone and the same seed gives the same bytes.
 """
@@ -39,6 +42,16 @@ class Nuisances:
         A person (a dark vertical box) walks past in front of the robot.
     occluder_period_s : float
         One person passage every this many seconds (half of it visible).
+    brightness : float
+        Gain of the whole image (1 = as rendered, 0.2 = a dim corridor: the
+        gray levels are five times smaller), applied after ``contrast``.
+    contrast : float
+        Scale of the gray levels about mid-gray 128 (1 = as rendered, 0.25 = a
+        washed-out, low-contrast sensor).
+    blackout_start_s, blackout_s : float
+        Frames with a timestamp in ``[blackout_start_s, blackout_start_s +
+        blackout_s)`` are black (gray level 0, plus the sensor noise);
+        ``blackout_s = 0`` (default) is no blackout.
     """
 
     noise_sigma: float = 0.0
@@ -47,6 +60,10 @@ class Nuisances:
     motion_blur_s: float = 0.0
     occluder: bool = False
     occluder_period_s: float = 30.0
+    brightness: float = 1.0
+    contrast: float = 1.0
+    blackout_start_s: float = 0.0
+    blackout_s: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -61,6 +78,10 @@ class Nuisances:
             raise ValueError("nuisance periods must be > 0")
         if self.exposure_drift >= 0.9:
             raise ValueError(f"nuisance 'exposure_drift' must be < 0.9, got {self.exposure_drift}")
+        for name in ("brightness", "contrast"):
+            if not 0 < getattr(self, name) <= 4:
+                raise ValueError(f"nuisance {name!r} must be > 0 and <= 4, "
+                                 f"got {getattr(self, name)!r}")
 
     @classmethod
     def from_dict(cls, data: Mapping | None) -> "Nuisances":
@@ -77,7 +98,13 @@ class Nuisances:
 
     @property
     def photometric(self) -> bool:
-        return self.noise_sigma > 0 or self.exposure_drift > 0 or self.motion_blur_s > 0
+        return (self.noise_sigma > 0 or self.exposure_drift > 0 or self.motion_blur_s > 0
+                or self.brightness != 1.0 or self.contrast != 1.0 or self.blackout_s > 0)
+
+    def blacked_out(self, timestamp: float) -> bool:
+        """Whether the frame at ``timestamp`` falls in the blackout."""
+        return (self.blackout_s > 0
+                and self.blackout_start_s <= timestamp < self.blackout_start_s + self.blackout_s)
 
 
 def exposure_gain(nuisances: Nuisances, timestamp: float, seed: int) -> float:
@@ -123,15 +150,24 @@ def apply_photometric(image: np.ndarray, nuisances: Nuisances, *, index: int, ti
         if k is not None:
             img = cv2.filter2D(img, -1, k, borderType=cv2.BORDER_REPLICATE)
     gain = exposure_gain(nuisances, timestamp, seed)
-    if nuisances.noise_sigma <= 0:
+    tone = nuisances.brightness != 1.0 or nuisances.contrast != 1.0
+    dark = nuisances.blacked_out(timestamp)
+    if nuisances.noise_sigma <= 0 and not tone and not dark:
         if gain == 1.0:
             return img
         return cv2.convertScaleAbs(img, alpha=gain)
-    rng = np.random.default_rng([int(seed), int(index)])
-    noise = rng.standard_normal(img.shape, dtype=np.float32)
     out = img.astype(np.float32)
+    if dark:
+        out[:] = 0.0
+    elif tone:
+        # contrast about mid-gray, then the dim gain: out = b * (128 + c * (img - 128))
+        out = np.float32(nuisances.brightness) * (
+            np.float32(128.0) + np.float32(nuisances.contrast) * (out - np.float32(128.0)))
     out *= gain
-    out += noise * np.float32(nuisances.noise_sigma)
+    if nuisances.noise_sigma > 0:
+        rng = np.random.default_rng([int(seed), int(index)])
+        noise = rng.standard_normal(img.shape, dtype=np.float32)
+        out += noise * np.float32(nuisances.noise_sigma)
     np.clip(out, 0, 255, out=out)
     return (out + 0.5).astype(np.uint8)
 

@@ -15,17 +15,24 @@ Ray parameterisation: world ray ``(x, y, z_cam) + lam * (Dx, Dy, 1)``, i.e.
 ``lam`` is the height above the camera, ``(Dx, Dy)`` the horizontal offset
 per metre of height (``((u - cx) / fx, (v - cy) / fy)`` rotated by the
 heading, for an untilted camera).
+
+A tilted camera or one with lens distortion (the scene's ``camera:`` block,
+OpenCV's ``k1 .. k3, p1, p2``) is rendered through the same ray geometry: each
+pixel's ray is the undistorted ray of that pixel
+(:meth:`kfcore.camera.Camera.undistort_normalized`) rotated by the tilt, and
+:meth:`Renderer.project` distorts back, so the frames are what such a camera
+records.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import cv2
 import numpy as np
 
-from kfcore.camera import Camera
+from kfcore.camera import Camera, tilt_matrix
 from kfcore.sim.geometry import segment_point_distance
 from kfcore.sim.scene_model import Scene, Surface
 from kfcore.sim.textures import Atlas, build_atlas
@@ -62,21 +69,22 @@ class VerticalQuad:
 
 
 def make_camera(scene: Scene, size=(320, 240)) -> Camera:
-    """The :class:`kfcore.camera.Camera` of a scene at an image size (``T_z`` = default)."""
+    """The :class:`kfcore.camera.Camera` of a scene at an image size (``T_z`` = default),
+    with the scene camera's tilt and lens distortion."""
     w, h = (int(v) for v in size)
-    return Camera.from_fov(w, h, fov_deg=scene.camera.fov_deg, ceiling_height=scene.tz)
+    spec = scene.camera
+    level = Camera.from_fov(w, h, fov_deg=spec.fov_deg, ceiling_height=scene.tz)
+    return replace(level, k1=spec.k1, k2=spec.k2, p1=spec.p1, p2=spec.p2, k3=spec.k3,
+                   tilt_deg=spec.tilt_deg, tilt_azimuth_deg=spec.tilt_azimuth_deg)
 
 
 def tilt_rotation(tilt_deg: float, azimuth_deg: float) -> np.ndarray:
     """Rotation (3x3) of the camera's axes in the body frame for a small tilt.
 
     The optical axis leans ``tilt_deg`` from vertical towards body azimuth
-    ``azimuth_deg`` (0 = forward, 90 = left).
+    ``azimuth_deg`` (0 = forward, 90 = left): :func:`kfcore.camera.tilt_matrix`.
     """
-    t, a = math.radians(tilt_deg), math.radians(azimuth_deg)
-    k = np.array([-math.sin(a), math.cos(a), 0.0])
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(t) * kx + (1 - math.cos(t)) * kx @ kx
+    return tilt_matrix(tilt_deg, azimuth_deg)
 
 
 def build_surfaces(scene: Scene):
@@ -155,17 +163,28 @@ class Renderer:
     scene : Scene
     camera : Camera
         The intrinsics (its ``ceiling_height`` is informational here; the
-        geometry uses the scene's heights).
+        geometry uses the scene's heights). The tilt and the lens distortion
+        rendered are the scene camera's, whatever this camera says.
     color : bool
         RGB output ``(H, W, 3)`` instead of gray ``(H, W)``.
     pixels_per_metre : float, optional
         Atlas resolution; default ``max(fx, fy) / min T_z`` (about 1:1).
+    supersample : int, optional
+        Rays per pixel side, averaged (a box filter, as a sensor's pixel integrates).
+        Default 2 for a camera with lens distortion, else 1: a barrel lens squeezes
+        more than one atlas pixel into a pixel of the image's periphery, and one ray
+        per pixel would alias there (texture that shimmers from frame to frame).
     """
 
     def __init__(self, scene: Scene, camera: Camera, *, color: bool = False,
-                 pixels_per_metre: float | None = None):
+                 pixels_per_metre: float | None = None, supersample: int | None = None,
+                 _atlas: Atlas | None = None):
         self.scene = scene
-        self.camera = camera
+        spec = scene.camera
+        #: the camera whose frames are rendered: the given intrinsics, the scene's tilt and lens
+        self.camera = replace(camera, k1=spec.k1, k2=spec.k2, p1=spec.p1, p2=spec.p2, k3=spec.k3,
+                              tilt_deg=spec.tilt_deg, tilt_azimuth_deg=spec.tilt_azimuth_deg)
+        camera = self.camera
         self.color = bool(color)
         cz = scene.camera.height
         self.cz = cz
@@ -173,7 +192,20 @@ class Renderer:
         if pixels_per_metre is None:
             pixels_per_metre = math.ceil(max(camera.fx, camera.fy) / float(self.heights.min() - cz))
         self.quads, strips = build_surfaces(scene)
-        self.atlas: Atlas = build_atlas(scene, pixels_per_metre, color=self.color, surfaces=strips)
+        self.supersample = int(supersample if supersample is not None
+                               else (2 if camera.has_distortion else 1))
+        if self.supersample < 1:
+            raise ValueError(f"supersample must be a positive integer, got {supersample!r}")
+        self._fine = None
+        if self.supersample > 1:
+            # the same camera with supersample x the pixels, on the same atlas
+            k = self.supersample
+            fine = replace(camera.scaled(camera.width * k, camera.height * k), **camera.optics())
+            self._fine = Renderer(scene, fine, color=color, pixels_per_metre=pixels_per_metre,
+                                  supersample=1, _atlas=_atlas)
+            _atlas = self._fine.atlas
+        self.atlas: Atlas = _atlas if _atlas is not None else build_atlas(
+            scene, pixels_per_metre, color=self.color, surfaces=strips)
         ppm = self.atlas.pixels_per_metre
         self.ppm = ppm
         # per-pixel ray directions in the body frame, scaled to unit vertical component
@@ -183,7 +215,8 @@ class Renderer:
         bx, by = self._body_rays(uu, vv)
         self.bx = bx.astype(np.float32)
         self.by = by.astype(np.float32)
-        self.tilted = scene.camera.tilt_deg > 0
+        # the per-pixel ray path (a remap through bx, by) for a tilt or a lens, else eq. (4)
+        self.tilted = not camera.is_level
         az = np.arctan2(by, bx).ravel()
         self.order = np.argsort(az, kind="stable")
         self.az_sorted = az[self.order]
@@ -202,8 +235,11 @@ class Renderer:
     # -- geometry ----------------------------------------------------------
     def _body_rays(self, u, v):
         cam = self.camera
-        d = np.stack([(np.asarray(u, float) - cam.cx) / cam.fx, (np.asarray(v, float) - cam.cy) / cam.fy,
-                      np.ones(np.shape(u))], axis=-1)
+        xy = np.stack([(np.asarray(u, float) - cam.cx) / cam.fx,
+                       (np.asarray(v, float) - cam.cy) / cam.fy], axis=-1)
+        if cam.has_distortion:
+            xy = cam.undistort_normalized(xy)
+        d = np.concatenate([xy, np.ones(np.shape(u) + (1,))], axis=-1)
         b = d @ self.tilt.T
         return b[..., 0] / b[..., 2], b[..., 1] / b[..., 2]
 
@@ -215,11 +251,13 @@ class Renderer:
         dx, dy = pts[..., 0] - x, pts[..., 1] - y
         body = np.stack([c * dx + s * dy, -s * dx + c * dy, pts[..., 2] - self.cz], axis=-1)
         camf = body @ self.tilt  # inverse rotation (orthonormal)
+        cam = self.camera
         with np.errstate(divide="ignore", invalid="ignore"):
-            up = camf[..., 2]
-            u = np.where(up > 0, self.camera.cx + self.camera.fx * camf[..., 0] / up, np.nan)
-            v = np.where(up > 0, self.camera.cy + self.camera.fy * camf[..., 1] / up, np.nan)
-        return np.stack([u, v], axis=-1)
+            up = camf[..., 2:]
+            xy = np.where(up > 0, camf[..., :2] / up, np.nan)
+        if cam.has_distortion:
+            xy = cam.distort_normalized(xy)
+        return xy * np.array([cam.fx, cam.fy]) + cam.principal_point
 
     def current_space(self, pose) -> int:
         idx = int(self.scene.region_of(np.asarray(pose[:2], dtype=float)))
@@ -269,6 +307,10 @@ class Renderer:
         ``person`` is an optional floor footprint ``(4, 2)`` (CCW) of a walking
         person (the occluder nuisance).
         """
+        if self._fine is not None:
+            fine = self._fine.render(pose, person=person)
+            return cv2.resize(fine, (self.camera.width, self.camera.height),
+                              interpolation=cv2.INTER_AREA)
         cam = self.camera
         x, y, h = (float(v) for v in pose)
         cur = self.current_space(pose)

@@ -12,12 +12,14 @@ numbers too.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from kfcore.camera import Camera
 from kfcore.yaml_files import YamlFileError, read_yaml
 from kfcore.sim.geometry import (clip_convex, is_convex, make_ccw, points_in_convex, polygon_area,
                                  segment_point_distance)
@@ -37,7 +39,7 @@ __all__ = [
     "CameraSpec", "Step", "RunSpec", "Scene", "parse_scene", "read_scene_file",
     "CEILING_OBJECT_MODELS", "FURNITURE_KINDS", "STEP_KINDS", "shared_edge",
     "FPS_RANGE", "SPEED_RANGE", "TURN_RATE_RANGE", "MAX_PAUSE_S", "MAX_CARRY_S", "MIN_SPACING_M",
-    "MAX_SITE_M",
+    "MAX_SITE_M", "DISTORTION_KEYS",
 ]
 
 # Bounds of the numbers that make a run (values outside cannot be a real robot, and would make
@@ -57,6 +59,8 @@ MAX_CARRY_S = 600.0
 MIN_SPACING_M = 0.05
 #: Largest extent of a building, m.
 MAX_SITE_M = 1000.0
+#: The lens distortion keys of a scene's camera (OpenCV's model, :class:`kfcore.camera.Camera`).
+DISTORTION_KEYS = ("k1", "k2", "p1", "p2", "k3")
 
 # ---------------------------------------------------------------------------
 # reading with line numbers
@@ -220,19 +224,33 @@ def parse_scene(data: Mapping, *, lines: Mapping[tuple, int] | None = None,
 
 def _parse_camera(r: _Reader, data, path) -> CameraSpec:
     m = r.mapping(data, path)
-    r.check_keys(m, ("height", "fov_deg", "tilt_deg", "tilt_azimuth_deg"), path)
+    r.check_keys(m, ("height", "fov_deg", "tilt_deg", "tilt_azimuth_deg") + DISTORTION_KEYS, path)
     height = r.number(m.get("height", 0.15), path + ("height",), nonneg=True)
     fov = r.number(m.get("fov_deg", 100.0), path + ("fov_deg",), lo=10.0, hi=150.0)
     tilt = r.number(m.get("tilt_deg", 0.0), path + ("tilt_deg",), lo=0.0)
     if tilt > 10.0:
         raise r.error(path + ("tilt_deg",), f"only a small tilt is modelled (<= 10 deg), got {tilt}")
     az = r.number(m.get("tilt_azimuth_deg", 0.0), path + ("tilt_azimuth_deg",))
-    # Rays at the image corner must still point upwards, or the camera sees below the horizon.
-    half_diag = math.degrees(math.atan(math.tan(math.radians(fov / 2)) * 1.25))
+    lens = {k: r.number(m.get(k, 0.0), path + (k,)) for k in DISTORTION_KEYS}
+    # the camera at the simulator's default size: distortion or tilt that folds the image is
+    # refused here, naming the key (Camera's message starts with the field)
+    try:
+        probe = dataclasses.replace(Camera.from_fov(320, 240, fov_deg=fov, ceiling_height=1.0),
+                                    tilt_deg=tilt, tilt_azimuth_deg=az, **lens)
+    except ValueError as exc:
+        message = str(exc).removeprefix("Camera.")
+        key = message.split(" ", 1)[0].rstrip(":")
+        raise r.error(path + ((key,) if key in m else ()),
+                      message.removeprefix(f"{key}: ")) from None
+    # Rays at the image corner must still point upwards, or the camera sees below the horizon
+    # (the ray of the corner is the undistorted one, 4:3 image).
+    corner = np.array([math.tan(math.radians(fov / 2)), 0.75 * math.tan(math.radians(fov / 2))])
+    ray = probe.undistort_normalized(corner) if probe.has_distortion else corner
+    half_diag = math.degrees(math.atan(float(np.hypot(*ray))))
     if half_diag + tilt >= 89.0:
         raise r.error(path + ("fov_deg",), f"camera looks at nothing: with fov {fov} deg and tilt "
                                            f"{tilt} deg the image corners look below the horizon")
-    return CameraSpec(height=height, fov_deg=fov, tilt_deg=tilt, tilt_azimuth_deg=az)
+    return CameraSpec(height=height, fov_deg=fov, tilt_deg=tilt, tilt_azimuth_deg=az, **lens)
 
 
 def _parse_surface(r: _Reader, data, path, *, default_tile: float = 2.0) -> Surface:

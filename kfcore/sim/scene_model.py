@@ -152,12 +152,18 @@ class Doorway:
 
 @dataclass(frozen=True)
 class CameraSpec:
-    """The camera on the robot: height above the floor, field of view, tilt."""
+    """The camera on the robot: height above the floor, field of view, tilt, lens distortion
+    (``k1, k2, p1, p2, k3``: OpenCV's model, as in :class:`kfcore.camera.Camera`)."""
 
     height: float = 0.15
     fov_deg: float = 100.0
     tilt_deg: float = 0.0
     tilt_azimuth_deg: float = 0.0
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+    k3: float = 0.0
 
 
 @dataclass(frozen=True)

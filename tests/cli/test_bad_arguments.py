@@ -47,7 +47,10 @@ BASE = {
     "pairs": ["pairs", "{few}", "--quiet"],
     "mosaic": ["mosaic", "{map}", "--out", "mosaic.png"],
     "simulate": ["simulate", "tiny", "--out", "sim", "--quiet"],
+    "calibrate": ["calibrate", "{study}", "--out", "camera-tilted.yaml"],
     "places": ["places", "{map}"],
+    "merge": ["merge", "{map}", "{map}", "--out", "merged.zarr"],
+    "build-many": ["build-many", "{study}", "--out", "many"],
 }
 
 CAMERA_CASES = [("--camera", "nope.yaml"), ("--fx", "0"), ("--fx", "nan"), ("--fy", "-2"),
@@ -70,7 +73,8 @@ CATALOGUE = [
     *_cases("build", [("--window", "0"), ("--window", "x"), ("--ratio", "0"), ("--ratio", "1.5"),
                       ("--workers", "-1"), ("--workers", "0"), ("--workers", "257"),
                       ("--origin", "1,2"), ("--origin", "1,2,nan"), ("--features", "surf"),
-                      ("--n-features", "0")]),
+                      ("--n-features", "0"), ("--working-width", "0"),
+                      ("--working-width", "x")]),
     Case("build", "--odometry", ("--odometry", "nope.tum")),
     Case("build", "--odometry", ("--odometry", "empty.tum"), make=("empty.tum",)),
     Case("build", "--odometry", ("--odometry", "adir"), make=("adir/",)),
@@ -112,9 +116,36 @@ CATALOGUE = [
     Case("mosaic", "--out", ("--out", "dir.png"), make=("dir.png/",)),
     Case("mosaic", "--out", ("--out", "mosaic.png"), make=("mosaic.json/",)),
     *_cases("mosaic", [("--scale", "0"), ("--scale", "-1"), ("--scale", "nan"),
-                       ("--max-side", "1"), ("--max-side", "x")]),
+                       ("--max-side", "1"), ("--max-side", "x"), ("--segment", "-1"),
+                       ("--segment", "x"), ("--segment", "99")]),
+    Case("mosaic", "--segment", ("--segment", "0", "--panels")),
     # an 18.9 GiB allocation in the issue: refused from the map's extent, before allocating
     Case("mosaic", "--max-side", ("--max-side", "100000", "--scale", "1e-5")),
+    # kf calibrate
+    Case("calibrate", "--out", ("--out", "camera.txt")),
+    Case("calibrate", "--out", ("--out", "nodir/camera.yaml")),
+    Case("calibrate", "--out", ("--out", "taken.yaml"), make=("taken.yaml/",)),
+    Case("calibrate", "--out", ("--camera", "mine.yaml", "--out", "mine.yaml"), make=("mine.yaml",)),
+    *_cases("calibrate", [("--camera", "nope.yaml"), ("--min-motion", "0"), ("--min-motion", "nan"),
+                          ("--max-pairs", "1"), ("--max-pairs", "x"), ("--frame-step", "0")]),
+    # kf merge, kf build --append, kf build-many
+    Case("merge", "--out", ("--out", "file.txt"), make=("file.txt",)),
+    Case("merge", "--out", ("--out", "taken"), make=("taken/",)),
+    *_cases("merge", [("--min-agreeing-pairs", "0"), ("--min-agreeing-pairs", "x"),
+                      ("--workers", "0"), ("--scheduler", "nohost"),
+                      ("--scheduler", "tcp://host:99999")]),
+    Case("build", "--append", ("--append", "nope.zarr")),
+    Case("build", "--append", ("--append", "file.txt"), make=("file.txt",)),
+    Case("build", "--append", ("--append", "taken"), make=("taken/",)),
+    Case("build-many", "--out", ("--out", "file.txt"), make=("file.txt",)),
+    *_cases("build-many", CAMERA_CASES),
+    *_cases("build-many", [("--min-agreeing-pairs", "0"), ("--window", "0"), ("--ratio", "0"),
+                           ("--workers", "0"), ("--scheduler", "nohost"),
+                           ("--features", "surf"), ("--n-features", "0")]),
+    # --scheduler of kf build, kf localize, kf demo (an unreachable one: tests/cli/test_scheduler.py)
+    *[case for command in ("build", "localize", "demo")
+      for case in _cases(command, [("--scheduler", "nohost"), ("--scheduler", "tcp://host:99999"),
+                                   ("--scheduler", "http://host:8786")])],
     # kf simulate
     Case("simulate", "--out", ("--out", "file.txt"), make=("file.txt",)),
     *_cases("simulate", [("--run", "nosuch"), ("--size", "axb"), ("--seed", "-1")]),

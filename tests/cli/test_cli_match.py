@@ -60,7 +60,7 @@ def test_pairs_table_ranks_the_true_pair_first(pair_files, capsys):
 def test_pairs_on_the_real_folder(real_pairs_dir, capsys):
     assert main(["pairs", str(real_pairs_dir), "--quiet", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["camera"] == "ceiling_pairs README camera"
+    assert data["camera"].startswith("built-in camera of the real ceiling_pairs photographs")
     assert len(data["pairs"]) == 15
     best = max(data["pairs"], key=lambda p: p["similarity"])
     assert {best["a"], best["b"]} == {"pg1.png", "pg2.png"}

@@ -148,11 +148,20 @@ junk = st.recursive(st.none() | st.booleans() | st.integers(-5, 2 * K) | st.floa
                     | st.text(max_size=8) | st.sampled_from([XSS, "note-0a", "sign-0b", "3"]),
                     lambda inner: st.lists(inner, max_size=2)
                     | st.dictionaries(st.text(max_size=3), inner, max_size=2), max_leaves=4)
-BUILDERS = {"labels": label, "decisions": decision, "signs": sign, "notes": note}
+def placement(s=1, **over):
+    return {"kind": "placement", "id": str(s), "session": s, "accepted": False, "note": None,
+            "source": "b.zarr", **over}
+
+
+# (the test map has one session: a placement decision on it is always skipped; a merged map's
+# decisions: tests/io/test_placement_decisions.py)
+BUILDERS = {"labels": label, "decisions": decision, "signs": sign, "notes": note,
+            "placements": placement}
 FIELDS = {"labels": ["kind", "id", "keyframe", "region", "author", "created"],
           "decisions": ["kind", "id", "keyframe", "accepted"],
           "signs": ["kind", "id", "name", "keyframe", "u", "v", "x", "y"],
-          "notes": ["kind", "id", "text", "keyframe", "author"]}
+          "notes": ["kind", "id", "text", "keyframe", "author"],
+          "placements": ["kind", "id", "session", "accepted", "note", "source"]}
 
 
 @st.composite
@@ -193,6 +202,8 @@ def test_every_item_is_returned_valid_or_skipped(store, item):
         elif kind == "signs":
             fresh.add_sign(r["name"], keyframe=r["keyframe"], u=r["u"], v=r["v"], x=r["x"],
                            y=r["y"])
+        elif kind == "placements":
+            fresh.set_placement_decision(r["session"], r["accepted"], note=r["note"])
         else:
             fresh.add_note(r["text"], keyframe=r["keyframe"])
     else:

@@ -636,7 +636,8 @@ def test_read_store_info(saved, kmap):
     pts = [lk.n_points for lk in kmap.links]
     assert info["links"]["n_points"] == {"min": min(pts), "median": float(np.median(pts)),
                                          "max": max(pts)}
-    assert info["annotations"] == {"labels": 1, "decisions": 0, "signs": 0, "notes": 2}
+    assert info["annotations"] == {"labels": 1, "decisions": 0, "signs": 0, "notes": 2,
+                                   "placements": 0}
     assert info["frame_range"] == [0, int(kmap.frame_indices[-1])]
     json.dumps(info)  # plain JSON
 

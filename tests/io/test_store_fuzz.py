@@ -55,7 +55,8 @@ def _store_files() -> list[str]:
         else:
             files.append(f"{key}/c." + ".".join("0" * len(dims)))
     files += ["annotations/zarr.json"]
-    files += [f"annotations/{kind}/zarr.json" for kind in ("decisions", "labels", "notes", "signs")]
+    files += [f"annotations/{kind}/zarr.json" for kind in ("decisions", "labels", "notes", "placements",
+                                                            "signs")]
     files += ["annotations/labels/0/zarr.json", "annotations/decisions/1/zarr.json",
               f"annotations/signs/{SIGN}/zarr.json", f"annotations/notes/{NOTE}/zarr.json"]
     return sorted(files)

@@ -23,18 +23,22 @@ EXPECTED = {
     "mirror-corridor": {"study": (1300, 1500), "localize": (200, 300)},
     "twin-rooms": {"study": (2600, 2900), "localize": (330, 420)},
     "faint-ceiling": {"study": (1700, 1900), "localize": (200, 280)},
+    # the dark and low-contrast cameras of issue 10 (tests/matching/test_contrast.py)
+    "dim-corridor": {"study": (50, 100), "localize": (30, 100)},
+    "low-contrast": {"study": (50, 100), "localize": (30, 100)},
 }
 
 
 def test_list_presets():
-    assert sim.list_presets() == ["big-floor", "faint-ceiling", "kidnap-site", "mirror-corridor",
-                                  "paper-site", "repeated-lamps", "tiny", "twin-rooms"]
+    assert sim.list_presets() == ["big-floor", "dim-corridor", "faint-ceiling", "kidnap-site",
+                                  "low-contrast", "mirror-corridor", "paper-site", "paper-site-tilted", "repeated-lamps", "three-robots", "tiny", "twin-rooms"]
     for name in sim.list_presets():  # `kf simulate --list` shows one line about each
         assert sim.load_scene(name).description
 
 
 @pytest.mark.parametrize("name", ["tiny", "paper-site", "kidnap-site", "repeated-lamps",
-                                  "mirror-corridor", "twin-rooms", "faint-ceiling"])
+                                  "mirror-corridor", "twin-rooms", "faint-ceiling",
+                                  "dim-corridor", "low-contrast"])
 def test_every_preset_renders(name):
     """Every run of every preset: ground truth sane, a handful of frames render."""
     scene = sim.load_scene(name)
@@ -59,7 +63,8 @@ def test_every_preset_renders(name):
         for i in np.linspace(0, len(run) - 1, 4).astype(int):
             img = run.render(int(i))
             assert img.shape == (240, 320) and img.dtype == np.uint8
-            assert img.std() > 10  # textured, not blank
+            # textured, not blank (the dim cameras of issue 10: a tenth of the contrast)
+            assert img.std() > (2 if name in ("dim-corridor", "low-contrast") else 10)
     assert regions == {s.name for s in scene.spaces}  # the runs visit every space
 
 

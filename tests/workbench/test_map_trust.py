@@ -8,6 +8,7 @@ these tests hold for maps of today (without the fields) and of tomorrow.
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import holoviews as hv
@@ -22,7 +23,7 @@ from kfcore.mapping import map_health
 from workbench.state import map_health as map_health_module
 from workbench.state.map_health import (dict_health_lines, ellipse_scale, health_lines, map_trust,
                                         window_check)
-from workbench.trust_plots import TRUST_COLORS, ellipse_paths, trust_map_plot
+from workbench.trust_plots import TRUST_COLORS, ellipse_paths, segment_panels, trust_map_plot
 from workbench.views.keyframe_stepper import check_html
 from workbench.views.map_view import MapView
 
@@ -168,7 +169,10 @@ def test_ellipse_scale_is_stated_and_round():
 
 def test_trust_figure_layers():
     kmap = trusted_map()
-    el = trust_map_plot(kmap.poses, map_trust(kmap), segments=kmap.segments, selected=2)
+    # every segment anchored: the link layers of the whole map (the honest view of the
+    # unanchored segment is test_unanchored_segments_are_not_drawn_over_the_map)
+    trust = dataclasses.replace(map_trust(kmap), unanchored=set())
+    el = trust_map_plot(kmap.poses, trust, segments=kmap.segments, selected=2)
     layers = {e.label: e for e in el}
     rejected = layers["links rejected (1)"]
     style = hv.Store.lookup_options("bokeh", rejected, "style").kwargs
@@ -184,12 +188,39 @@ def test_trust_figure_layers():
     scale = ellipse_scale(kmap.covariances)
     assert f"2-sigma ellipses (drawn x{scale:g})" in layers and scale > 1
     assert el.opts.get().kwargs["title"].endswith(f"; ellipses x{scale:g}")
-    seg1 = [e for e in el if e.label == "segment 1: NOT anchored" and isinstance(e, hv.Points)]
-    assert seg1 and hv.Store.lookup_options("bokeh", seg1[0], "style").kwargs["color"] == \
-        TRUST_COLORS["unanchored"]
+    seg1 = [e for e in el if e.label == "segment 1" and isinstance(e, hv.Points)]
     # the hover of segment 1 names the map's keyframes, not positions in the segment
     assert list(seg1[0].dimension_values("keyframe")) == list(np.flatnonzero(kmap.segments == 1))
     hv.render(el)
+
+
+def test_unanchored_segments_are_not_drawn_over_the_map():
+    """Issue 10: an unanchored segment's poses are in a frame of their own: not over the map's
+    frame (the title says what was left out), each in a panel of its own."""
+    kmap = trusted_map()
+    trust = map_trust(kmap)
+    assert trust.unanchored == {1}
+    el = trust_map_plot(kmap.poses, trust, segments=kmap.segments, selected=2)
+    one = np.flatnonzero(kmap.segments == 1)
+    drawn = [k for e in el if isinstance(e, hv.Points) and "keyframe" in e.vdims
+             for k in e.dimension_values("keyframe")]
+    assert drawn == list(np.flatnonzero(kmap.segments == 0))
+    for e in el:
+        if isinstance(e, hv.Segments) and "link" in e.vdims:   # no link reaches segment 1
+            assert len(e) == 0, e.label
+    assert "selected: keyframe 2" not in {e.label for e in el}     # it is in segment 1
+    assert f"NOT drawn: {len(one)} keyframes of unanchored segment(s) 1" in \
+        el.opts.get().kwargs["title"]
+    panels = segment_panels(kmap.poses, trust, kmap.segments)
+    assert len(panels) == 1
+    pts = [e for e in panels[0] if isinstance(e, hv.Points) and "keyframe" in e.vdims]
+    assert list(pts[0].dimension_values("keyframe")) == list(one)
+    assert hv.Store.lookup_options("bokeh", pts[0], "style").kwargs["color"] == \
+        TRUST_COLORS["unanchored"]
+    assert panels[0].opts.get().kwargs["title"].startswith("segment 1: NOT anchored")
+    hv.render(panels[0])
+    assert segment_panels(kmap.poses, dataclasses.replace(trust, unanchored=set()),
+                          kmap.segments) == []
 
 
 def test_map_view_shows_the_health_panel_and_link_verdicts():

@@ -40,6 +40,8 @@ class AnnotationState(param.Parameterized):
     decisions = param.Dict(default={}, doc="keyframe -> accepted (True) / rejected (False)")
     signs = param.List(default=[], doc="named ground-truth signs (dicts)")
     notes = param.List(default=[], doc="free-text notes (dicts)")
+    placements = param.Dict(default={}, doc="session -> placement decision record of a merged "
+                                            "map (accepted, note, author, source)")
     skipped = param.List(default=[], doc="malformed items left out: (item path in the store, "
                                          "problem)")
     message = param.String(default="")
@@ -74,14 +76,15 @@ class AnnotationState(param.Parameterized):
         try:
             ann = self.store
             if ann is None:
-                self.param.update(labels={}, decisions={}, signs=[], notes=[], skipped=[],
-                                  version=self.version + 1)
+                self.param.update(labels={}, decisions={}, signs=[], notes=[], placements={},
+                                  skipped=[], version=self.version + 1)
                 return
             records = ann.to_records()      # one read of the store, validated item by item
             self.param.update(
                 labels={int(r["keyframe"]): r["region"] for r in records["labels"]},
                 decisions={int(r["keyframe"]): bool(r["accepted"]) for r in records["decisions"]},
                 signs=list(records["signs"]), notes=list(records["notes"]),
+                placements={int(r["session"]): r for r in records["placements"]},
                 skipped=list(records["skipped"]), version=self.version + 1)
         except Exception as exc:
             self.param.update(message=error_message(exc), ok=False)
@@ -119,6 +122,19 @@ class AnnotationState(param.Parameterized):
         word = "accepted" if accepted else "rejected"
         return self._write(f"keyframe {keyframe} {word}", self._call("set_decision"),
                            int(keyframe), bool(accepted))
+
+    def set_placement_decision(self, session: int, accepted: bool, note: str | None = None):
+        """Accept (True) or reject (False) where the merge placed ``session``, with a note."""
+        note = (note or "").strip() or None
+        word = "accepted" if accepted else "rejected"
+        return self._write(f"placement of session {session} {word}",
+                           self._call("set_placement_decision"), int(session), bool(accepted),
+                           note=note)
+
+    def clear_placement_decision(self, session: int):
+        """Remove the decision on ``session``'s placement."""
+        return self._write(f"decision on session {session} cleared",
+                           self._call("clear_placement_decision"), int(session))
 
     def add_sign(self, name: str, *, keyframe=None, u=None, v=None, x=None, y=None):
         """Place the sign ``name`` on a keyframe image (``u, v`` px) or on the map (``x, y`` m)."""

@@ -8,8 +8,8 @@ import numpy as np
 import param
 
 from kfcore import Cancelled, Localizer, localize_frames, track_frames
-from kfcore.io import frame_timestamps
-from kfcore.mapping import DEFAULT_MIN_SIMILARITY
+from kfcore.io import frame_timestamps, has_places, load_places
+from kfcore.mapping import DEFAULT_MIN_SIMILARITY, PlaceGraph
 from workbench.frames import FrameStore
 from workbench.state.background import BackgroundWork
 from workbench.state.localization_table import frame_evidence, run_table, status_counts
@@ -166,6 +166,19 @@ class LocalizationState(BackgroundWork, param.Parameterized):
         self.chosen = int(frame_index)
         return True
 
+    def _stored_places(self):
+        """The open map's stored place graph (``kf places --write``) when it fits the map,
+        else None: tracking then follows the place graph, as ``kf localize --track`` does."""
+        path, kmap = self.maps.path, self.maps.kmap
+        if path is None or kmap is None or not has_places(path):
+            return None
+        try:
+            graph = PlaceGraph.from_record(load_places(path))
+            graph.check_map(kmap)
+        except (OSError, ValueError):
+            return None         # kf info / kf places report a bad group; tracking goes on
+        return graph
+
     def _timestamps(self, groundtruth):
         """Seconds per frame index for tracking: the frames table's ``timestamp`` column,
         else ``index / DEFAULT_FPS`` (the tracker's gates grow with time)."""
@@ -187,7 +200,8 @@ class LocalizationState(BackgroundWork, param.Parameterized):
 
             if self.track:
                 run = track_frames(loc, source(), timestamps=self._timestamps(groundtruth),
-                                   progress=progress, cancel=self._cancel)
+                                   places=self._stored_places(), progress=progress,
+                                   cancel=self._cancel)
             else:
                 run = localize_frames(loc, source(), progress=progress, cancel=self._cancel)
             if run.cancelled:

@@ -4,7 +4,8 @@ Each view takes its state object(s) from :mod:`workbench.state`, builds its
 widgets and HoloViews plots (:mod:`workbench.plots`) and shows them; all the
 work happens in the state. One module per view: :class:`PairInspector`,
 :class:`KeyframeStepper`, :class:`MapView`, :class:`SimilarityCurves`,
-:class:`AnnotationPanel`, :class:`MapsPanel`, :class:`LocalizationView` (a
+:class:`AnnotationPanel`, :class:`MapsPanel`, :class:`SessionsPanel` (a merged map's sessions, accept / reject a
+placement; shown in the map view), :class:`LocalizationView` (a
 run by frame status, a chosen frame's best and runner-up keyframe; shown in the
 map view), and :class:`Workbench` (all of
 them in tabs). The same objects are shown by ``apps/workbench.py`` and in a
@@ -23,7 +24,8 @@ from workbench.views.localization_view import LocalizationView
 from workbench.views.map_view import MapView
 from workbench.views.maps_panel import MapsPanel
 from workbench.views.pair_inspector import PairInspector
+from workbench.views.sessions_panel import SessionsPanel
 from workbench.views.similarity_curves import SimilarityCurves
 
 __all__ = ["PairInspector", "KeyframeStepper", "MapView", "SimilarityCurves", "AnnotationPanel",
-           "MapsPanel", "Workbench", "LocalizationView"]
+           "MapsPanel", "Workbench", "LocalizationView", "SessionsPanel"]

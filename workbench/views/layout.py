@@ -6,7 +6,7 @@ import panel as pn
 import param
 
 from workbench.state import (AnnotationState, LocalizationState, MapState, PairState, Session,
-                             StepperState)
+                             SessionsState, StepperState)
 from workbench.views.annotation_panel import AnnotationPanel
 from workbench.views.common import View, html_escape, run_later, short_path
 from workbench.views.keyframe_stepper import KeyframeStepper
@@ -36,13 +36,15 @@ class Workbench(View):
         self.pair_state = PairState(s)
         self.stepper_state = StepperState(s)
         self.annotation_state = AnnotationState(self.maps)
+        self.sessions_state = SessionsState(self.maps, self.annotation_state)
         self.localization = LocalizationState(s, self.maps, frames=localize_frames,
                                               groundtruth=localize_groundtruth)
         # its refresh after a parameter change waits for the next tick (the pair
         # inspector answers first)
         self.pair = PairInspector(state=self.pair_state)
         self.stepper = KeyframeStepper(state=self.stepper_state)
-        self.map_view = MapView(maps=self.maps, localization=self.localization)
+        self.map_view = MapView(maps=self.maps, localization=self.localization,
+                                sessions=self.sessions_state)
         self.curves = SimilarityCurves(localization=self.localization)
         self.annotations = AnnotationPanel(state=self.annotation_state)
         self.maps_panel = MapsPanel(maps=self.maps)

@@ -1,6 +1,8 @@
 """The map view: keyframe poses over the ceiling mosaic with the map's trust (links by verdict,
 uncertainty ellipses, unanchored segments, the health summary), a clicked keyframe, and the
-localization of a run (:class:`workbench.views.localization_view.LocalizationView`)."""
+localization of a run (:class:`workbench.views.localization_view.LocalizationView`); a merged
+map's sessions in colours with the cross-map links that placed them, and their legend with accept /
+reject of each placement (:class:`workbench.views.sessions_panel.SessionsPanel`)."""
 
 from __future__ import annotations
 
@@ -12,11 +14,13 @@ import panel as pn
 import param
 
 from workbench import plots
-from workbench.state import LocalizationState, MapState, Session
+from workbench.state import (AnnotationState, LocalizationState, MapState, Session,
+                             SessionsState)
 from workbench.state.map_health import ellipse_scale, health_lines, map_trust
 from workbench.trust_plots import trust_map_plot
 from workbench.views.common import View, html_escape, mosaic_args
 from workbench.views.localization_view import LocalizationView
+from workbench.views.sessions_panel import SessionsPanel
 
 __all__ = ["MapView"]
 
@@ -26,6 +30,7 @@ class MapView(View):
 
     maps = param.ClassSelector(class_=MapState)
     localization = param.ClassSelector(class_=LocalizationState)
+    sessions = param.ClassSelector(class_=SessionsState, default=None, allow_None=True)
     selected = param.Integer(default=0, bounds=(0, None))
     tick = param.Integer(default=0)
 
@@ -42,6 +47,11 @@ class MapView(View):
         self.map_pane = pn.pane.HoloViews(self._map_plot(), css_classes=["kf-plot-map"],
                                           linked_axes=False)
         self.info = pn.pane.HTML("", css_classes=["kf-keyframe-info"], width=320)
+        self.sessions_panel = (None if self.sessions is None else
+                               SessionsPanel(state=self.sessions))
+        if self.sessions is not None:
+            self.sessions.param.watch(lambda e: setattr(self.map_pane, "object",
+                                                        self._map_plot()), ["version"])
         self.kf_image = hv.DynamicMap(pn.bind(self._plot_kf, self.param.selected,
                                               self.param.tick))
         self.maps.param.watch(self._on_map, ["version"])
@@ -54,7 +64,8 @@ class MapView(View):
     def from_session(cls, session: Session, *, maps: MapState | None = None) -> "MapView":
         """The map view of ``session``'s open map (a notebook one-liner)."""
         maps = maps or MapState(session)
-        return cls(maps=maps, localization=LocalizationState(session, maps))
+        return cls(maps=maps, localization=LocalizationState(session, maps),
+                   sessions=SessionsState(maps, AnnotationState(maps)))
 
     def _on_map(self, *events):
         kmap = self.maps.kmap
@@ -69,8 +80,10 @@ class MapView(View):
         kmap = self.maps.kmap
         if kmap is None:
             return plots.empty_plot("no map open", width=640)
+        rows = self.sessions.rows if self.sessions is not None else []
         el = trust_map_plot(kmap.poses, map_trust(kmap), segments=kmap.segments, width=640,
                             selected=self.selected if 0 <= self.selected < len(kmap) else None,
+                            sessions=rows if len(rows) > 1 else None, links=kmap.links,
                             title=f"{len(kmap)} keyframes over the ceiling mosaic (click one)",
                             **mosaic_args(self.maps))
         self.tap.source = el
@@ -95,6 +108,7 @@ class MapView(View):
         x, y, h = kmap.poses[k]
         rows = [f"<b>keyframe {k}</b> = frame {int(kmap.frame_indices[k])}, segment "
                 f"{int(kmap.segments[k])}",
+                *self._session_line(k),
                 f"pose x = {x:.2f} m, y = {y:.2f} m, heading = {math.degrees(h):.1f} deg"]
         trust = map_trust(kmap)
         if trust.covariances is not None and np.isfinite(trust.covariances[k]).all():
@@ -113,6 +127,16 @@ class MapView(View):
                             f"d = ({ln.relative_pose[0]:.2f}, {ln.relative_pose[1]:.2f}) m, "
                             f"{math.degrees(ln.relative_pose[2]):.1f} deg")
         self.info.object = "<div style='font-size:12px'>" + "<br>".join(rows) + "</div>"
+
+    def _session_line(self, k: int) -> list:
+        """The keyframe's session and its source, for a merged map."""
+        row = None
+        if self.sessions is not None and self.sessions.merged:
+            row = next((r for r in self.sessions.rows if k in r.keyframes), None)
+        if row is None:
+            return []
+        return [f"session {row.session}: {html_escape(row.source)} ({html_escape(row.status)}"
+                + (f", placement {html_escape(row.verdict)}" if row.verdict else "") + ")"]
 
     def _plot_kf(self, selected, tick):
         kmap = self.maps.kmap
@@ -146,6 +170,8 @@ class MapView(View):
                          self.info)
         side.append(self.health)
         parts = [pn.Row(self.map_pane, side)]
+        if self.sessions_panel is not None:
+            parts.append(self.sessions_panel)
         if self.localization_view is not None:
             parts.append(self.localization_view)
         return pn.Column(*parts, css_classes=["kf-map-view"])
