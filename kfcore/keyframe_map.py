@@ -49,6 +49,7 @@ __all__ = [
     "Keyframe",
     "KeyframeMap",
     "make_provenance",
+    "link_components",
     "WINDOW_REASONS",
     "LINK_KINDS",
     "synthetic_keyframe_map",
@@ -252,6 +253,31 @@ def make_provenance(source_path, *, source_sha256: str | None, command: str | No
     }
     prov.update(extra)
     return prov
+
+
+def link_components(n_keyframes: int, links) -> np.ndarray:
+    """Connected component of every keyframe through ``links`` (``src``/``dst`` pairs).
+
+    Returns
+    -------
+    numpy.ndarray, (n_keyframes,) int64
+        The smallest keyframe index of each keyframe's component: keyframes
+        ``a`` and ``b`` are joined exactly when their labels are equal, and
+        ``labels == labels[0]`` are the keyframes joined to the first.
+    """
+    parent = list(range(int(n_keyframes)))
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for link in links:
+        ra, rb = find(int(link.src)), find(int(link.dst))
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    return np.array([find(a) for a in range(int(n_keyframes))], np.int64)
 
 
 def _check_json(value, what: str) -> None:

@@ -25,7 +25,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 import numpy as np
 
-from kfcore.keyframe_map import KeyframeMap
+from kfcore.keyframe_map import KeyframeMap, link_components
 
 __all__ = ["MapHealth", "map_health", "position_sigma"]
 
@@ -145,21 +145,10 @@ def _joined_to_first(k: int, links) -> np.ndarray:
     searched within a frame); in a merged map the links that placed a session
     (closures between sessions, :mod:`kfcore.mapping.merge`) join its segments too.
     """
-    parent = list(range(k))
-
-    def find(a):
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for link in links:
-        if link.verified:
-            ra, rb = find(link.src), find(link.dst)
-            if ra != rb:
-                parent[max(ra, rb)] = min(ra, rb)
-    root = find(0) if k else 0
-    return np.array([find(a) == root for a in range(k)], bool)
+    if k == 0:
+        return np.zeros(0, bool)
+    component = link_components(k, [link for link in links if link.verified])
+    return component == component[0]
 
 
 def map_health(kmap: KeyframeMap) -> MapHealth:

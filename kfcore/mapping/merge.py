@@ -40,7 +40,7 @@ import time
 import numpy as np
 
 from kfcore.camera import compose, relative
-from kfcore.keyframe_map import KeyframeMap, MapLink, make_provenance
+from kfcore.keyframe_map import KeyframeMap, MapLink, link_components, make_provenance
 from kfcore.mapping.graph_solver import solve_pose_graph
 from kfcore.mapping.health import map_health
 from kfcore.mapping.localize import params_of_map
@@ -290,21 +290,8 @@ def check_mergeable(maps, sources) -> None:
 
 def _main_frame(kmap: KeyframeMap) -> np.ndarray:
     """``(K,)`` bool: the keyframes joined to keyframe 0 by verified links (the map's own frame)."""
-    k = len(kmap)
-    parent = list(range(k))
-
-    def find(a):
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for link in kmap.links:
-        if link.verified:
-            ra, rb = find(link.src), find(link.dst)
-            if ra != rb:
-                parent[max(ra, rb)] = min(ra, rb)
-    return np.array([find(a) == find(0) for a in range(k)])
+    component = link_components(len(kmap), [link for link in kmap.links if link.verified])
+    return component == component[0]
 
 
 def _footprint_reach(camera) -> float:

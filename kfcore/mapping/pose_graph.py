@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from kfcore.camera import Camera, compose, wrap_angle
-from kfcore.keyframe_map import MapLink
+from kfcore.keyframe_map import MapLink, link_components
 from kfcore.mapping.executor import Executor, as_executor
 from kfcore.mapping.graph_solver import solve_pose_graph
 from kfcore.mapping.params import PoseGraphParams
@@ -104,23 +104,6 @@ def _segment_gauges(segments, anchor_links) -> list[int]:
     anchored = {int(l.dst) for l in anchor_links}
     starts = [0] + [n for n in range(1, len(segments)) if segments[n] != segments[n - 1]]
     return [n for n in starts if n not in anchored]
-
-
-def _components(k: int, links) -> np.ndarray:
-    """Connected component of each keyframe through ``links``."""
-    parent = list(range(k))
-
-    def find(a):
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for l in links:
-        ra, rb = find(l.src), find(l.dst)
-        if ra != rb:
-            parent[max(ra, rb)] = min(ra, rb)
-    return np.array([find(a) for a in range(k)])
 
 
 def _global_error(pose_i, pose_j, rel) -> np.ndarray:
@@ -295,7 +278,7 @@ def refine_poses(images, camera: Camera, params, poses, links, segments, *,
         # half the ceiling footprint's smaller side: such keyframes overlap a lot
         sx, sy = camera.pixels_per_metre
         max_distance_m = 0.5 * min(camera.width / sx, camera.height / sy)
-    component = _components(k, fixed)
+    component = link_components(k, fixed)
     med_s = float(np.median([l.similarity for l in base]))
     feats = features if features is not None else {}
 
