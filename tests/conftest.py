@@ -27,6 +27,19 @@ def artifacts_dir() -> Path:
     return ARTIFACTS
 
 
+@pytest.fixture(scope="module")
+def cluster():
+    """A ``dask.distributed.LocalCluster`` of 2 worker processes (one thread each) on
+    127.0.0.1 for the tests of one module; closed after them."""
+    distributed = pytest.importorskip("distributed")
+    cl = distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
+                                  processes=True, dashboard_address=":0")
+    try:
+        yield cl
+    finally:
+        cl.close()
+
+
 @pytest.fixture(scope="session")
 def demo(tmp_path_factory):
     """The `tiny` demo of the workbench (study + localize runs, map), built once into a private cache."""

@@ -26,16 +26,6 @@ distributed = pytest.importorskip("distributed")
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    cl = distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
-                                  processes=True, dashboard_address=":0")
-    try:
-        yield cl
-    finally:
-        cl.close()
-
-
-@pytest.fixture(scope="module")
 def work(tmp_path_factory):
     d = tmp_path_factory.mktemp("scheduler")
     assert main(["simulate", "tiny", "--out", str(d / "study"), "--quiet"]) == 0

@@ -47,16 +47,6 @@ def _slow(shared, item):
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    cl = distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
-                                  processes=True, dashboard_address=":0")
-    try:
-        yield cl
-    finally:
-        cl.close()
-
-
-@pytest.fixture(scope="module")
 def dask_executor(cluster):
     with make_executor(scheduler=cluster.scheduler_address) as ex:
         yield ex

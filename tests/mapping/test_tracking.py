@@ -116,10 +116,9 @@ def _errors(result, truth):
     return np.hypot(*(result.poses[:, :2] - truth[result.frame_index, :2]).T)
 
 
-@pytest.fixture(scope="module")
-def twin(tmp_path_factory):
-    """The twin-mini scene file, its map with true keyframe poses, and its localizer."""
-    folder = tmp_path_factory.mktemp("twin-mini")
+def twin_mini_map(folder):
+    """The twin-mini scene file in ``folder``, its study run, and a map of every 5th study
+    frame at its true pose."""
     scene = folder / "twin-mini.yaml"
     scene.write_text(TWIN_MINI)
     study = sim.simulate(scene, run="study")
@@ -128,6 +127,13 @@ def twin(tmp_path_factory):
     kmap = KeyframeMap(camera=study.camera, images=np.stack([study.render(int(i)) for i in every]),
                        frame_indices=every, poses=truth[every],
                        segments=np.zeros(len(every), np.int64))
+    return scene, study, kmap
+
+
+@pytest.fixture(scope="module")
+def twin(tmp_path_factory):
+    """The twin-mini scene file, its map with true keyframe poses, and its localizer."""
+    scene, _, kmap = twin_mini_map(tmp_path_factory.mktemp("twin-mini"))
     return scene, kmap, Localizer(kmap)
 
 

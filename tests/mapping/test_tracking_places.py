@@ -14,14 +14,13 @@ import numpy as np
 import pytest
 
 from kfcore import sim
-from kfcore.keyframe_map import KeyframeMap
 from kfcore.mapping.localize import Localizer
 from kfcore.mapping.params import TrackerParams
 from kfcore.mapping.places import Place, PlaceEdge, PlaceGraph
 from kfcore.mapping.tracking import _Tracker, track_frames
 from kfcore.matching.features import compute_features
 
-from test_tracking import TWIN_MINI, _errors, _frames, _truth
+from test_tracking import _errors, _frames, _truth, twin_mini_map
 
 NAMES = ("roomA", "roomB", "corridor")
 
@@ -46,16 +45,8 @@ def _graph(kmap, regions, joined):
 
 @pytest.fixture(scope="module")
 def twin(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("twin-mini-places")
-    scene = folder / "twin-mini.yaml"
-    scene.write_text(TWIN_MINI)
-    study = sim.simulate(scene, run="study")
-    truth = _truth(study)
-    every = np.arange(0, len(truth), 5)
-    kmap = KeyframeMap(camera=study.camera, images=np.stack([study.render(int(i)) for i in every]),
-                       frame_indices=every, poses=truth[every],
-                       segments=np.zeros(len(every), np.int64))
-    regions = study.groundtruth["region"].to_numpy()[every]
+    scene, study, kmap = twin_mini_map(tmp_path_factory.mktemp("twin-mini-places"))
+    regions = study.groundtruth["region"].to_numpy()[np.asarray(kmap.frame_indices)]
     true_graph = _graph(kmap, regions, [("roomA", "corridor"), ("roomB", "corridor")])
     cut_graph = _graph(kmap, regions, [("roomA", "corridor")])
     run = sim.simulate(scene, run="localize")
