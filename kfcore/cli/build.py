@@ -31,7 +31,8 @@ from kfcore.io import Input, open_input, rectified_frames, save_map
 from kfcore.mapping import build_map, map_health, read_odometry
 from kfcore.matching import MatchParams, check_frame_matches_camera
 
-__all__ = ["register", "run", "add_camera_arguments", "camera_flags", "open_command_input", "parse_pose",
+__all__ = ["register", "run", "add_camera_arguments", "add_keyframe_arguments",
+           "add_feature_arguments", "camera_flags", "open_command_input", "parse_pose",
            "first_pose_of_frames_table", "match_params_from_args"]
 
 #: The camera flags (``--fx`` ... ``--ceiling-height``): the seven fields every camera has
@@ -175,6 +176,24 @@ def match_params_from_args(args) -> MatchParams:
     return MatchParams(**changes)
 
 
+def add_keyframe_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--window`` and ``--ratio``: keyframe extraction (``kf build``, ``kf build-many``)."""
+    p = parser
+    p.add_argument("--window", type=arguments.positive_int, default=50,
+                   help="W: frames compared with each keyframe")
+    p.add_argument("--ratio", type=arguments.real(0.0, 1.0, low_open=True), default=0.5,
+                   help="next keyframe: last S >= ratio*S_max, in (0, 1]")
+
+
+def add_feature_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--features`` and ``--n-features`` (``kf build``, ``kf build-many``)."""
+    p = parser
+    p.add_argument("--features", choices=("orb", "sift"), help="feature type (default orb)")
+    p.add_argument("--n-features", dest="n_features",
+                   type=arguments.from_rule(MatchParams, "n_features"),
+                   help=f"keypoints per frame (default {MatchParams().n_features})")
+
+
 # ----------------------------------------------------------------------------- command
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -191,10 +210,7 @@ def register(subparsers) -> None:
                         "--origin is ignored): M.zarr is replaced by the merged map, or --out "
                         "is written; nothing is written when the session cannot be placed")
     add_camera_arguments(p)
-    p.add_argument("--window", type=arguments.positive_int, default=50,
-                   help="W: frames compared with each keyframe")
-    p.add_argument("--ratio", type=arguments.real(0.0, 1.0, low_open=True), default=0.5,
-                   help="next keyframe: last S >= ratio*S_max, in (0, 1]")
+    add_keyframe_arguments(p)
     p.add_argument("--workers", type=arguments.workers, default=1,
                    help="processes for the similarities")
     add_scheduler_argument(p)
@@ -205,10 +221,7 @@ def register(subparsers) -> None:
                    help="wheel odometry, one TUM pose per frame (the simulator writes "
                         "odometry.tum): verifies the links and measures the metric scale of "
                         "every place (rooms whose ceiling is not the camera file's height)")
-    p.add_argument("--features", choices=("orb", "sift"), help="feature type (default orb)")
-    p.add_argument("--n-features", dest="n_features",
-                   type=arguments.from_rule(MatchParams, "n_features"),
-                   help=f"keypoints per frame (default {MatchParams().n_features})")
+    add_feature_arguments(p)
     p.add_argument("--working-width", metavar="W", default=MatchParams().working_width,
                    type=arguments.from_rule(MatchParams, "working_width"),
                    help=f"downsample wider frames to this width (default "

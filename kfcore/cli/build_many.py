@@ -23,7 +23,8 @@ from kfcore import Camera
 from kfcore.cli import UserError, arguments
 from kfcore.cli._scheduler import add_scheduler_argument, open_executor
 from kfcore.cli._sessions import EXIT_NOTHING_PLACED, report
-from kfcore.cli.build import (add_camera_arguments, first_pose_of_frames_table,
+from kfcore.cli.build import (add_camera_arguments, add_feature_arguments,
+                              add_keyframe_arguments, first_pose_of_frames_table,
                               match_params_from_args, open_command_input)
 from kfcore.cli.merge import add_merge_arguments, merge_params_from_args
 from kfcore.io import open_input, save_map
@@ -50,17 +51,11 @@ def register(subparsers) -> None:
                    help=f"merge the maps into DIR/{MERGED_NAME}")
     add_merge_arguments(p)
     add_camera_arguments(p)
-    p.add_argument("--window", type=arguments.positive_int, default=50,
-                   help="W: frames compared with each keyframe")
-    p.add_argument("--ratio", type=arguments.real(0.0, 1.0, low_open=True), default=0.5,
-                   help="next keyframe: last S >= ratio*S_max, in (0, 1]")
+    add_keyframe_arguments(p)
     p.add_argument("--workers", type=arguments.workers, default=1,
                    help="maps built at the same time (local processes)")
     add_scheduler_argument(p)
-    p.add_argument("--features", choices=("orb", "sift"), help="feature type (default orb)")
-    p.add_argument("--n-features", dest="n_features",
-                   type=arguments.from_rule(MatchParams, "n_features"),
-                   help=f"keypoints per frame (default {MatchParams().n_features})")
+    add_feature_arguments(p)
     p.set_defaults(func=run)
 
 

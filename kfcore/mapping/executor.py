@@ -30,6 +30,7 @@ the folder once). Workers must see the same path (a shared file system).
 
 from __future__ import annotations
 
+import abc
 from collections import deque
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -158,7 +159,7 @@ def _check_chunksize(chunksize) -> int:
     return int(chunksize)
 
 
-class Executor:
+class Executor(abc.ABC):
     """Where parallel work runs (see the module docstring); a context manager.
 
     Attributes
@@ -179,6 +180,7 @@ class Executor:
     n_workers = 1
     n_slots = 1
 
+    @abc.abstractmethod
     def map(self, fn: Callable, items: Iterable, *, shared=None, chunksize: int = 1,
             cancel=None) -> Iterator:
         """``fn(shared, item)`` for every item, yielded in the order of ``items``.
@@ -197,11 +199,10 @@ class Executor:
             Checked before each result is yielded: when set, pending tasks are
             cancelled and the iteration ends.
         """
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def submit_to(self, slot: int, fn: Callable, *args) -> Future:
         """``fn(*args)`` on worker slot ``slot``; a future whose ``result()`` waits for it."""
-        raise NotImplementedError
 
     def submit_detached(self, slot: int, fn: Callable, *args) -> None:
         """``fn(*args)`` on slot ``slot`` when it gets to it, without waiting (a clean-up).

@@ -81,11 +81,18 @@ def test_calibrating_a_still_video_is_too_little_motion(work, tmp_path, capsys):
     assert not (tmp_path / "out.yaml").exists()
 
 
+@pytest.fixture(scope="module")
+def tilted_map(work):
+    """A map built with the run's own camera (scene.yaml: the true tilt and lens)."""
+    path = work / "tilted-map.zarr"
+    assert main(["build", str(work / "study"), "--out", str(path), "--no-progress"]) == 0
+    assert load_map(path).camera.tilt_deg == 4.0
+    return path
+
+
 @pytest.mark.bad_input
-def test_frames_of_another_tilt_than_the_map_are_refused(work, tmp_path, capsys):
-    if not (work / "map.zarr").exists():
-        pytest.skip("needs the map of test_calibrate_then_build_on_levelled_frames")
-    line = _one_line_error(["localize", str(work / "map.zarr"), str(work / "study"), "--camera",
+def test_frames_of_another_tilt_than_the_map_are_refused(work, tilted_map, tmp_path, capsys):
+    line = _one_line_error(["localize", str(tilted_map), str(work / "study"), "--camera",
                             str(work / "lens.yaml"), "--out", str(tmp_path / "t.tum"),
                             "--no-progress"], capsys, command="localize")
     assert "tilt_deg 0 (frames)" in line, line
