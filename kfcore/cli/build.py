@@ -22,7 +22,7 @@ import sys
 
 import numpy as np
 
-from kfcore import CAMERA_FIELDS, Camera
+from kfcore import CAMERA_FIELDS, OPTICS_FIELDS, Camera
 from kfcore.cli import UserError, arguments
 from kfcore.cli._scheduler import add_scheduler_argument, open_executor
 from kfcore.cli._sessions import (EXIT_NOTHING_PLACED, append_session, existing_map_store,
@@ -76,7 +76,14 @@ def _camera_from_fields(data: dict, fov, frame_size, where: str) -> Camera:
         if "ceiling_height" not in data:
             raise UserError(f"the camera ({where}) is missing ceiling_height: the ceiling height "
                             "above the camera in metres (--ceiling-height)")
-        return Camera.from_fov(w, h, fov_deg=float(fov), ceiling_height=float(data["ceiling_height"]))
+        try:
+            cam = Camera.from_fov(w, h, fov_deg=float(fov),
+                                  ceiling_height=float(data["ceiling_height"]))
+            # the file's lens distortion and tilt stay: --fov replaces the intrinsics only
+            return dataclasses.replace(cam, **{k: float(data[k]) for k in OPTICS_FIELDS
+                                               if data.get(k) is not None})
+        except (TypeError, ValueError) as exc:
+            raise UserError(f"bad camera ({where} + --fov): {exc}") from None
     if frame_size is not None:
         data.setdefault("width", frame_size[0])
         data.setdefault("height", frame_size[1])

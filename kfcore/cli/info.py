@@ -104,6 +104,13 @@ def format_info(info: dict) -> str:
         f"segments       {info['n_segments']}",
         f"camera         fx {cam['fx']:.6g}, fy {cam['fy']:.6g}, cx {cam['cx']:.6g}, "
         f"cy {cam['cy']:.6g}, ceiling height {cam['ceiling_height']:.6g} m",
+    ]
+    optics = [f"{k} {cam[k]:g}" for k in ("k1", "k2", "p1", "p2", "k3", "tilt_deg",
+                                           "tilt_azimuth_deg") if cam.get(k)]
+    if optics:
+        lines.append(f"  optics       {', '.join(optics)} (frames rectified to the level "
+                     "camera before matching)")
+    lines += [
         f"links          {info['n_links']}",
         f"  points used  {_stats(info['links']['n_points'])}",
         f"  residual     {_stats(info['links']['residual_px'], ' px')}",

@@ -21,7 +21,7 @@ from typing import Callable
 from kfcore.camera import Camera, compose
 from kfcore.keyframe_map import KeyframeMap, make_provenance
 from kfcore.mapping.chain import chain_poses, check_pose, links_from_extraction, segment_anchors
-from kfcore.mapping.frames import single_threaded_opencv
+from kfcore.mapping.frames import check_frames_rectified, single_threaded_opencv
 from kfcore.mapping.health import map_health
 from kfcore.mapping.keyframes import Cancelled, KeyframeExtraction, extract_keyframes
 from kfcore.mapping.params import LinkCheckParams, PoseGraphParams
@@ -184,7 +184,8 @@ def build_map(source, camera: Camera, params=None, *, window: int = 50, ratio: f
         A :class:`kfcore.io.frame_source.FrameSource` (or anything
         :func:`kfcore.mapping.keyframes.iter_windows` accepts). Streamed once.
     camera : Camera
-        The camera of the frames.
+        The camera of the frames. A camera with lens distortion or a tilt needs
+        the frames rectified for it (:func:`kfcore.io.rectified_frames`).
     params : kfcore.MatchParams, optional
     window, ratio, workers
         The keyframe rule's ``W`` and ratio, and processes for the similarities.
@@ -222,12 +223,14 @@ def build_map(source, camera: Camera, params=None, *, window: int = 50, ratio: f
     Cancelled
         When ``cancel`` was set before the extraction finished (nothing is built).
     ValueError
-        For bad input (empty source, frames of another size than the camera...).
+        For bad input (empty source, frames of another size than the camera, the raw
+        frames of a camera with optics...).
     """
     params = MatchParams() if params is None else params
     if not isinstance(pose_graph, PoseGraphParams):
         raise ValueError(f"pose_graph must be a PoseGraphParams, got {type(pose_graph).__name__}")
     origin = check_pose(origin, "origin")
+    check_frames_rectified(source, camera, what="build_map")
     extraction = extract_keyframes(source, camera, params, window=window, ratio=ratio,
                                    workers=workers, progress=progress, cancel=cancel,
                                    tqdm_bar=tqdm_bar, link_check=link_check)

@@ -40,11 +40,13 @@ import signal
 import threading
 from typing import Callable, Iterable, Iterator
 
-import cv2
 import numpy as np
 
+from kfcore.camera import Camera
 from kfcore.io.frame_source import FolderFrames, FrameSource
+from kfcore.io.rectified_frames import RectifiedFrames, raw_frames, rectified_frames
 from kfcore.mapping.frames import iter_indexed_frames
+from kfcore.mapping.worker_tuning import tune_worker_process
 
 __all__ = ["Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "make_executor",
            "as_executor", "check_workers", "FrameReference", "frame_reference", "FrameSelection",
@@ -66,18 +68,26 @@ class FrameReference:
     gray : bool
     resize : tuple of int or None
         As the source was opened (:func:`kfcore.io.open_frames`).
+    camera : Camera or None
+        The recorded frames' camera when they are rectified (lens distortion, a
+        tilted mount: :class:`kfcore.io.RectifiedFrames`); the worker rectifies
+        each frame it reads with it, as the source did. None: frames as read.
     """
 
     path: str
     gray: bool = True
     resize: tuple | None = None
+    camera: Camera | None = None
 
     def read(self, index: int) -> np.ndarray:
-        """Frame ``index``, read in this process (the folder is opened once per process)."""
+        """Frame ``index``, read (and rectified) in this process (the folder is opened once
+        per process)."""
         with _OPEN_LOCK:
             frames = _OPEN_SOURCES.get(self)
             if frames is None:
                 frames = FolderFrames(self.path, gray=self.gray, resize=self.resize)
+                if self.camera is not None:
+                    frames = rectified_frames(frames, self.camera)
                 _OPEN_SOURCES[self] = frames
         return frames.read(int(index))
 
@@ -94,12 +104,13 @@ class FrameSelection:
 
     Attributes
     ----------
-    source : FolderFrames
+    source : FolderFrames or RectifiedFrames
+        An image folder, or the rectified frames of one.
     indices : list of int
         The selected frame indices, in order.
     """
 
-    def __init__(self, source: FolderFrames, indices):
+    def __init__(self, source: FrameSource, indices):
         self.source = source
         self.indices = [int(i) for i in indices]
 
@@ -116,14 +127,16 @@ def select_frames(source, indices):
     (or of a selection), else a list of ``(index, image)`` pairs (read here)."""
     if isinstance(source, FrameSelection):
         source = source.source
-    if isinstance(source, FolderFrames):
+    if isinstance(source, FolderFrames) or (isinstance(source, RectifiedFrames)
+                                            and isinstance(raw_frames(source), FolderFrames)):
         return FrameSelection(source, indices)
     wanted = {int(i) for i in indices}
     return [(i, img) for i, img in iter_indexed_frames(source) if i in wanted]
 
 
 def frame_reference(source) -> FrameReference | None:
-    """A :class:`FrameReference` of an image-folder source (or a selection of one), else None.
+    """A :class:`FrameReference` of an image-folder source (rectified or not, or a selection of
+    one), else None.
 
     None for frames in memory and for videos: seeking in a video is not
     frame-exact for every codec, and the results must not depend on where a
@@ -131,8 +144,12 @@ def frame_reference(source) -> FrameReference | None:
     """
     if isinstance(source, FrameSelection):
         source = source.source
+    camera = None
+    if isinstance(source, RectifiedFrames):
+        camera = source.rectifier.camera
+        source = raw_frames(source)
     if isinstance(source, FolderFrames):
-        return FrameReference(str(source.path.resolve()), source.gray, source.resize)
+        return FrameReference(str(source.path.resolve()), source.gray, source.resize, camera)
     return None
 
 
@@ -262,7 +279,7 @@ _FORK_SHARED = None
 
 def _child_init():  # pragma: no cover - child process
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C and stops us
-    cv2.setNumThreads(1)
+    tune_worker_process()
 
 
 def _fork_chunk(args):  # pragma: no cover - child process
@@ -379,7 +396,7 @@ _REALIGNED_KEPT = 4
 
 
 def _dask_chunk(fn, key, shared, chunk):  # pragma: no cover - runs on a dask worker
-    cv2.setNumThreads(1)
+    tune_worker_process()
     if key is not None:
         with _REALIGN_LOCK:
             if key not in _REALIGNED:
@@ -391,7 +408,7 @@ def _dask_chunk(fn, key, shared, chunk):  # pragma: no cover - runs on a dask wo
 
 
 def _dask_call(fn, *args):  # pragma: no cover - runs on a dask worker
-    cv2.setNumThreads(1)
+    tune_worker_process()
     return fn(*args)
 
 

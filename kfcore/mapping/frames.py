@@ -2,8 +2,11 @@
 
 :func:`iter_indexed_frames` turns any frame source into ``(index, image)``
 pairs, :func:`as_gray_uint8` makes each image the uint8 gray image a map
-stores, and :func:`single_threaded_opencv` runs OpenCV on one thread so that
-serial, parallel and other-machine runs give identical results.
+stores, :func:`single_threaded_opencv` runs OpenCV on one thread so that
+serial, parallel and other-machine runs give identical results, and
+:func:`check_frames_rectified` refuses the raw frames of a camera with lens
+distortion or a tilted mount (they must be rectified first, as every ``kf``
+command does).
 """
 
 from __future__ import annotations
@@ -14,9 +17,11 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+from kfcore.io.rectified_frames import RectifiedFrames
 from kfcore.matching.images import to_gray_float
 
-__all__ = ["as_gray_uint8", "iter_indexed_frames", "single_threaded_opencv"]
+__all__ = ["as_gray_uint8", "iter_indexed_frames", "single_threaded_opencv",
+           "check_frames_rectified"]
 
 
 def as_gray_uint8(image, *, name: str = "frame") -> np.ndarray:
@@ -65,3 +70,37 @@ def single_threaded_opencv():
         yield
     finally:
         cv2.setNumThreads(before)
+
+
+def check_frames_rectified(source, camera, *, what: str) -> None:
+    """Raise a one-line ValueError when ``camera`` has optics but ``source`` is not rectified.
+
+    A camera with lens distortion or a tilt (:attr:`kfcore.camera.Camera.is_level`
+    False) describes recorded frames that the method cannot use as they are:
+    they must come through :func:`kfcore.io.rectified_frames` for that camera
+    (``kf`` does it for every command). Frames of a level camera, and
+    rectified frames of this camera (or a selection of them), pass.
+
+    Parameters
+    ----------
+    source
+        The frames given (a frame source, a selection, a list...).
+    camera : Camera or None
+    what : str
+        Who asks, for the message (``"build_map"``).
+    """
+    if camera is None or camera.is_level:
+        return
+    inner = source
+    while not isinstance(inner, RectifiedFrames) and hasattr(inner, "indices") \
+            and hasattr(inner, "source"):
+        inner = inner.source                                # a selection of frames
+    optics = ", ".join(f"{k} {v:g}" for k, v in camera.optics().items() if v)
+    if isinstance(inner, RectifiedFrames):
+        if inner.rectifier.camera == camera:
+            return
+        raise ValueError(f"{what}: the frames are rectified for another camera than the one given "
+                         f"({optics}); rectify the recorded frames for this camera")
+    raise ValueError(f"{what}: the camera has {optics} but the frames are not rectified: pass "
+                     "kfcore.io.rectified_frames(kfcore.io.open_frames(...), camera), or "
+                     "camera.level() for frames you rectified yourself")

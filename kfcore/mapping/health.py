@@ -95,8 +95,14 @@ class MapHealth:
         for s in self.segments:
             if s["segment"] == 0:
                 continue
-            state = (f"anchored to keyframe {s['anchored_to']} (S = {s['similarity']:.1f})"
-                     if s["anchored"] else f"NOT anchored: {s['note']}")
+            if not s["anchored"]:
+                state = f"NOT anchored: {s['note']}"
+            elif s["anchored_to"] is None:
+                state = "joined to the first by the map's verified links"
+            else:
+                state = f"anchored to keyframe {s['anchored_to']} (S = {s['similarity']:.1f})"
+                if (s.get("note") or "").startswith("joined by"):
+                    state += f", {s['note']}"
             out.append(f"  segment {s['segment']} ({s['keyframes']} keyframes): {state}")
         lk = self.links
         out.append(f"links: {lk['verified']} verified, {lk['rejected']} rejected; "
@@ -151,6 +157,18 @@ def _joined_to_first(k: int, links) -> np.ndarray:
     return component == component[0]
 
 
+def _joining_link(links, seg: np.ndarray, s: int) -> dict:
+    """The strongest verified link between segment ``s`` and the rest, where no anchor record
+    says what joined it (a merged map's sessions are joined by cross-session closures)."""
+    across = [l for l in links if l.verified and (seg[l.src] == s) != (seg[l.dst] == s)]
+    if not across:
+        return {}
+    best = max(across, key=lambda l: l.similarity)
+    other = best.dst if seg[best.src] == s else best.src
+    return {"anchored_to": int(other), "similarity": float(best.similarity),
+            "note": f"joined by {len(across)} verified {best.kind} link(s)"}
+
+
 def map_health(kmap: KeyframeMap) -> MapHealth:
     """The health of a map (module docstring)."""
     seg = np.asarray(kmap.segments)
@@ -162,11 +180,13 @@ def map_health(kmap: KeyframeMap) -> MapHealth:
         first = int(np.flatnonzero(seg == s)[0])
         rec = records.get(int(s), {})
         anchored = bool(s == 0 or first in anchored_links or joined[first])
-        segments.append({"segment": int(s), "keyframes": int((seg == s).sum()),
-                         "anchored": anchored,
-                         "anchored_to": rec.get("anchored_to") if anchored else None,
-                         "similarity": float(rec.get("similarity", 0.0)),
-                         "note": rec.get("note") if s else "the map's frame"})
+        entry = {"segment": int(s), "keyframes": int((seg == s).sum()), "anchored": anchored,
+                 "anchored_to": rec.get("anchored_to") if anchored else None,
+                 "similarity": float(rec.get("similarity", 0.0)),
+                 "note": rec.get("note") if s else "the map's frame"}
+        if s and anchored and entry["anchored_to"] is None:
+            entry.update(_joining_link(kmap.links, seg, int(s)))
+        segments.append(entry)
     chain = [l for l in kmap.links if l.kind in ("chain", "anchor")]
     closures = [l for l in kmap.links if l.kind == "closure"]
     rejected_chain = [l for l in chain if not l.verified]

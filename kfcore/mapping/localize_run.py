@@ -20,7 +20,8 @@ from tqdm import tqdm
 from kfcore.io.tum import write_tum
 from kfcore.mapping.executor import (Executor, FrameReference, as_executor, check_workers,
                                      frame_indices_of, frame_reference, select_frames)
-from kfcore.mapping.frames import iter_indexed_frames, single_threaded_opencv
+from kfcore.mapping.frames import (check_frames_rectified, iter_indexed_frames,
+                                   single_threaded_opencv)
 from kfcore.mapping.localization_evidence import AMBIGUOUS, LOCALIZED, NOT_LOCALIZED
 from kfcore.mapping.localize import FrameLocalization, Localizer
 from kfcore.matching.features import compute_features
@@ -236,6 +237,7 @@ def localize_frames(localizer: Localizer, source, *, timestamps=None, workers=1,
     LocalizationRun
     """
     check_workers(workers)
+    check_frames_rectified(source, localizer.kmap.camera, what="localize_frames")
     try:
         total = len(source)
     except TypeError:

@@ -62,7 +62,8 @@ import numpy as np
 from tqdm import tqdm
 
 from kfcore.camera import wrap_angle
-from kfcore.mapping.frames import iter_indexed_frames, single_threaded_opencv
+from kfcore.mapping.frames import (check_frames_rectified, iter_indexed_frames,
+                                   single_threaded_opencv)
 from kfcore.mapping.localization_evidence import (AMBIGUOUS, LOCALIZED, NOT_LOCALIZED,
                                                   different_place)
 from kfcore.mapping.localize import FrameLocalization, Localizer
@@ -514,6 +515,7 @@ def track_frames(localizer: Localizer, source, *, timestamps=None,
         if not isinstance(places, PlaceGraph):
             raise ValueError(f"places must be a PlaceGraph, got {type(places).__name__}")
         places.check_map(localizer.kmap)
+    check_frames_rectified(source, localizer.kmap.camera, what="track_frames")
     stamp = _timestamp_function(timestamps)
     try:
         total = len(source)

@@ -26,6 +26,15 @@ view) take the nearest recorded pixel (``BORDER_REPLICATE``), not black: a
 black wedge would put corners at fixed image places, features that do not move
 with the ceiling. :attr:`Rectifier.valid_share` says how much of the level
 image was recorded.
+
+The remap interpolates bicubically (:data:`INTERPOLATION`), on the exact
+floating-point maps. Bilinear sampling smooths each pixel by an amount that
+depends on its sub-pixel offset, which varies across a tilted and distorted
+frame: the rigid fits then drift. paper-site-tilted (seed 0) came out 3.5x
+as far off as level paper-site with bilinear sampling on 1/32-pixel
+fixed-point maps, 1.8x on float maps, and 1.1x bicubic (keyframe RMSE 0.028,
+0.014, 0.0081 m against 0.0080 m level). Bicubic costs about 0.4 ms more per
+320x240 frame (``bench/bench_rectify.py``).
 """
 
 from __future__ import annotations
@@ -35,7 +44,10 @@ import numpy as np
 
 from kfcore.camera import Camera
 
-__all__ = ["Rectifier", "rectifier_for", "level_homography"]
+__all__ = ["Rectifier", "rectifier_for", "level_homography", "INTERPOLATION"]
+
+#: How a rectified pixel samples the recorded frame (see the module docstring).
+INTERPOLATION = cv2.INTER_CUBIC
 
 
 def level_homography(camera: Camera) -> np.ndarray:
@@ -76,7 +88,6 @@ class Rectifier:
         self.output_camera = camera.level()
         self.homography = level_homography(camera)
         self.map_x = self.map_y = None
-        self._fixed = None
         self.valid_share = 1.0
         if camera.is_level:
             return
@@ -85,8 +96,6 @@ class Rectifier:
         dist = camera.distortion_coefficients
         R = camera.tilt_rotation()
         self.map_x, self.map_y = cv2.initUndistortRectifyMap(K, dist, R, K, size, cv2.CV_32FC1)
-        # fixed-point maps: the same sampling at 1/32 pixel, about twice as fast per frame
-        self._fixed = cv2.convertMaps(self.map_x, self.map_y, cv2.CV_16SC2)
         inside = ((self.map_x >= -0.5) & (self.map_x <= camera.width - 0.5)
                   & (self.map_y >= -0.5) & (self.map_y <= camera.height - 0.5))
         self.valid_share = float(inside.mean())
@@ -94,7 +103,7 @@ class Rectifier:
     @property
     def is_identity(self) -> bool:
         """A level camera: frames pass unchanged."""
-        return self._fixed is None
+        return self.map_x is None
 
     def apply(self, image: np.ndarray) -> np.ndarray:
         """The level, undistorted view of one recorded frame (same size, same dtype and channels).
@@ -108,9 +117,9 @@ class Rectifier:
         if img.ndim < 2:
             raise ValueError(f"a frame must be an image (2-D or 3-D array), got shape {img.shape}")
         self.camera.check_frame_size(img.shape[1], img.shape[0], name="the frame to rectify")
-        if self._fixed is None:
+        if self.map_x is None:
             return img
-        return cv2.remap(img, self._fixed[0], self._fixed[1], cv2.INTER_LINEAR,
+        return cv2.remap(img, self.map_x, self.map_y, INTERPOLATION,
                          borderMode=cv2.BORDER_REPLICATE)
 
     __call__ = apply

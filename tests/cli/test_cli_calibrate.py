@@ -106,3 +106,20 @@ def test_a_focal_length_the_video_does_not_show_is_refused(work, tmp_path, capsy
                            command="calibrate")
     assert "focal length is not observable" in line, line
     assert not (tmp_path / "out.yaml").exists()
+
+
+def test_kf_info_names_the_optics_of_the_map_camera(tilted_map, capsys):
+    assert main(["info", str(tilted_map)]) == 0
+    out = capsys.readouterr().out
+    optics = [line for line in out.splitlines() if line.strip().startswith("optics")]
+    assert len(optics) == 1 and "tilt_deg 4" in optics[0] and "k1 -0.2" in optics[0], optics
+
+
+def test_fov_replaces_the_intrinsics_and_keeps_the_lens_of_the_camera_file(work, tmp_path):
+    out = tmp_path / "fov.zarr"
+    assert main(["build", str(work / "study"), "--camera", str(work / "lens.yaml"), "--fov", "100",
+                 "--out", str(out), "--no-progress"]) == 0
+    cam = load_map(out).camera
+    lens = Camera.from_yaml(work / "lens.yaml")
+    assert (cam.k1, cam.k2) == (lens.k1, lens.k2) and cam.k1 != 0
+    assert cam.fx == pytest.approx(Camera.from_fov(cam.width, cam.height, fov_deg=100).fx)

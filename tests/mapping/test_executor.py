@@ -237,3 +237,54 @@ def test_localization_and_pose_graph_on_the_cluster_equal_serial(tiny, dask_exec
         assert (x is None) == (y is None)
         if x is not None:
             assert x[:3] == y[:3] and x[3].tobytes() == y[3].tobytes()
+
+
+@pytest.fixture(scope="module")
+def tilted_tiny(tmp_path_factory):
+    """tiny seen by a camera tilted 3 deg behind paper-site-tilted's barrel lens, written to an image folder."""
+    from kfcore.io import rectified_frames
+    from kfcore.sim import load_scene
+
+    raw = dict(load_scene("tiny").raw)
+    raw["camera"] = dict(raw["camera"], tilt_deg=3.0, tilt_azimuth_deg=40.0, k1=-0.2, k2=0.03)
+    run = sim.simulate(load_scene(raw), "study")
+    d = tmp_path_factory.mktemp("tilted")
+    sim.write_run(run, d / "study", progress=False)
+    return run.camera, rectified_frames(open_frames(d / "study" / "frames"), run.camera)
+
+
+def test_rectified_frames_go_to_the_cluster_as_files_and_are_rectified_there(tilted_tiny,
+                                                                           dask_executor):
+    camera, frames = tilted_tiny
+    ref = frame_reference(frames)
+    assert ref is not None and ref.camera == camera
+    assert np.array_equal(ref.read(5), frames.read(5))          # rectified, as the source
+    assert not np.array_equal(ref.read(5), frames.source.read(5))
+    assert frame_reference(select_frames(frames, [2, 3])) == ref
+    level = camera.level()
+    a = extract_keyframes(frames, level, window=12, workers=1)
+    b = extract_keyframes(frames, level, window=12, workers=dask_executor)
+    assert np.array_equal(a.frame_indices, b.frame_indices) and len(a.frame_indices) > 2
+    assert a.images.tobytes() == b.images.tobytes()
+
+
+def test_raw_frames_of_a_camera_with_optics_are_refused_in_one_line(tilted_tiny):
+    """build_map / localize_frames given a tilted camera and its unrectified frames: an error
+    naming the problem, not a map of the wrong geometry."""
+    camera, frames = tilted_tiny
+    raw = frames.source
+    with pytest.raises(ValueError, match="not rectified") as err:
+        build_map(raw, camera, window=12)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="not rectified"):
+        build_map([raw.read(i) for i in range(20)], camera, window=12)
+    import dataclasses
+    other = dataclasses.replace(camera, tilt_deg=1.0)
+    with pytest.raises(ValueError, match="another camera"):
+        build_map(frames, other, window=12)
+    kmap = build_map(select_frames(frames, range(40)), camera, window=12)
+    assert kmap.camera == camera
+    with pytest.raises(ValueError, match="localize_frames: .* not rectified"):
+        localize_frames(Localizer(kmap), raw)
+    run = localize_frames(Localizer(kmap), select_frames(frames, range(0, 40, 5)))
+    assert run.localized.sum() >= 6

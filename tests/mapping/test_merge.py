@@ -114,6 +114,21 @@ def test_cross_map_links_and_records(merged):
     assert merged.candidates and len(merged.pairs) == len(merged.candidates)
 
 
+def test_the_health_of_a_merged_map_names_the_links_that_joined_a_session(merged):
+    from kfcore.mapping.health import map_health
+
+    kmap = merged.kmap
+    health = map_health(kmap)
+    second = [s for s in health.segments if s["segment"] != 0]
+    assert health.one_piece and second and all(s["anchored"] for s in second)
+    for s in second:
+        other = s["anchored_to"]
+        assert other is not None and kmap.segments[other] != s["segment"]
+        assert s["similarity"] > 0 and s["note"].startswith("joined by")
+    text = "\n".join(health.lines())
+    assert "None" not in text and "S = 0.0" not in text
+
+
 def test_a_merged_map_round_trips_and_an_old_store_reads_as_one_session(merged, tmp_path):
     path = save_map(merged.kmap, tmp_path / "m.zarr")
     back = load_map(path)
