@@ -64,6 +64,13 @@ SAVER = textwrap.dedent("""
 
     if stage == "arrays-written":
         before(store_write, "create_annotations_group")
+    elif stage == "pause-mid-write":    # arrays in the temporary copy, then a pause: a Ctrl-C lands
+        real_create = store_write.create_annotations_group
+        def slow_create(*args, **kwargs):
+            import time
+            time.sleep(3.0)
+            return real_create(*args, **kwargs)
+        store_write.create_annotations_group = slow_create
     elif stage == "annotations-copied":
         after(store_write, "copy_items")
     elif stage == "fsynced":
@@ -232,9 +239,11 @@ def test_kill_9_at_random_moments(original, new_map, tmp_path):
 def test_ctrl_c_at_random_moments(original, new_map, tmp_path):
     rng = random.Random(77)
     outcomes = []
-    for j, delay in enumerate([0.0] + [rng.uniform(0.0, 0.6) for _ in range(2)]):
+    # the first Ctrl-C is sure to land mid-save (the saver pauses after writing its arrays to
+    # the temporary copy), whatever the machine's load; the others at random moments
+    for j, delay in enumerate([0.3] + [rng.uniform(0.0, 0.6) for _ in range(2)]):
         target = fresh_copy(original, tmp_path, f"int{j}")
-        proc = start_saver(original, target, "none")
+        proc = start_saver(original, target, "pause-mid-write" if j == 0 else "none")
         time.sleep(delay)
         proc.send_signal(signal.SIGINT)
         _out, err = proc.communicate(timeout=120)
@@ -245,4 +254,4 @@ def test_ctrl_c_at_random_moments(original, new_map, tmp_path):
             # The interrupted save removed its own temporary copy.
             assert hidden_entries(target.parent) == []
         next_save_cleans_up(original, target)
-    assert "old" in outcomes
+    assert outcomes[0] == "old" and "old" in outcomes, outcomes
