@@ -17,6 +17,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+from kfcore.io.frame_source import FrameSource
 from kfcore.io.rectified_frames import RectifiedFrames
 from kfcore.matching.images import to_gray_float
 
@@ -73,13 +74,16 @@ def single_threaded_opencv():
 
 
 def check_frames_rectified(source, camera, *, what: str) -> None:
-    """Raise a one-line ValueError when ``camera`` has optics but ``source`` is not rectified.
+    """Raise a one-line ValueError when ``camera`` has optics but ``source`` reads raw frames.
 
     A camera with lens distortion or a tilt (:attr:`kfcore.camera.Camera.is_level`
     False) describes recorded frames that the method cannot use as they are:
-    they must come through :func:`kfcore.io.rectified_frames` for that camera
-    (``kf`` does it for every command). Frames of a level camera, and
-    rectified frames of this camera (or a selection of them), pass.
+    a video or image folder (a :class:`kfcore.io.frame_source.FrameSource`)
+    must come through :func:`kfcore.io.rectified_frames` for that camera
+    (``kf`` does it for every command). Frames of a level camera, rectified
+    frames of this camera (or a selection of them) pass, and so do frames in
+    memory or from a generator: only their maker knows whether they were
+    rectified.
 
     Parameters
     ----------
@@ -101,6 +105,8 @@ def check_frames_rectified(source, camera, *, what: str) -> None:
             return
         raise ValueError(f"{what}: the frames are rectified for another camera than the one given "
                          f"({optics}); rectify the recorded frames for this camera")
+    if not isinstance(inner, FrameSource):
+        return              # frames in memory or a generator: the caller says they are rectified
     raise ValueError(f"{what}: the camera has {optics} but the frames are not rectified: pass "
                      "kfcore.io.rectified_frames(kfcore.io.open_frames(...), camera), or "
                      "camera.level() for frames you rectified yourself")

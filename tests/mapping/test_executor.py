@@ -277,7 +277,7 @@ def test_raw_frames_of_a_camera_with_optics_are_refused_in_one_line(tilted_tiny)
         build_map(raw, camera, window=12)
     assert "\n" not in str(err.value)
     with pytest.raises(ValueError, match="not rectified"):
-        build_map([raw.read(i) for i in range(20)], camera, window=12)
+        build_map(select_frames(raw, range(20)), camera, window=12)
     import dataclasses
     other = dataclasses.replace(camera, tilt_deg=1.0)
     with pytest.raises(ValueError, match="another camera"):

@@ -99,3 +99,24 @@ def test_build_failure_is_a_message(maps, tmp_path):
     assert maps.build(empty, tmp_path / "m.zarr", wait=True)
     assert not maps.ok and maps.message.startswith("cannot build")
     assert maps.kmap is before
+
+
+def test_a_tilted_camera_is_built_on_rectified_frames(maps, tmp_path):
+    """A study whose scene.yaml has a tilt and a lens: the workbench builds on the rectified
+    frames, the same map as build_map on kfcore.io.rectified_frames."""
+    from kfcore import build_map, open_frames, sim
+    from kfcore.io import rectified_frames
+    from kfcore.sim import load_scene
+
+    raw = dict(load_scene("tiny").raw)
+    raw["camera"] = dict(raw["camera"], tilt_deg=3.0, tilt_azimuth_deg=40.0, k1=-0.2, k2=0.03)
+    run = sim.simulate(load_scene(raw), "study")
+    sim.write_run(run, tmp_path / "study", progress=False)
+    out = tmp_path / "tilted.zarr"
+    assert maps.build(tmp_path / "study", out, wait=True)
+    assert maps.ok, maps.message
+    want = build_map(rectified_frames(open_frames(tmp_path / "study" / "frames"), run.camera),
+                     run.camera, origin=tuple(maps.kmap.poses[0]))
+    assert maps.kmap.camera == run.camera
+    np.testing.assert_array_equal(maps.kmap.frame_indices, want.frame_indices)
+    np.testing.assert_array_equal(maps.kmap.images, want.images)

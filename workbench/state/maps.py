@@ -14,6 +14,7 @@ import threading
 import param
 
 from kfcore import Camera, Cancelled, build_map, load_map, make_mosaic, open_frames, save_map
+from kfcore.io import rectified_frames
 from workbench.frames import open_source
 from workbench.state.background import BackgroundWork
 from workbench.state.messages import cannot_message, error_message
@@ -133,7 +134,7 @@ class MapState(BackgroundWork, param.Parameterized):
                 raise ValueError(f"no camera for {source_path}: put a camera.yaml or scene.yaml "
                                  "beside the frames")
             frames_path = info.frames_path
-            source = open_frames(frames_path)
+            source = rectified_frames(open_frames(frames_path), cam)   # level for optics
 
             def progress(done, total):
                 self.progress = min(1.0, done / max(total, 1))
