@@ -42,6 +42,9 @@ SAVER = textwrap.dedent("""
     from kfcore.camera import Camera
     from kfcore.keyframe_map import synthetic_keyframe_map
 
+    # a Ctrl-C raises KeyboardInterrupt here even when the tests run as a background job, whose
+    # children inherit SIGINT ignored (POSIX: no job control)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     target, stage = sys.argv[1], sys.argv[2]
     kmap = synthetic_keyframe_map(int(sys.argv[3]), camera=Camera.from_fov(320, 240),
                                   seed=int(sys.argv[4]))
