@@ -34,7 +34,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
-import os
 from pathlib import Path
 import statistics
 import subprocess
@@ -49,17 +48,8 @@ from kfcore import sim  # noqa: E402
 from kfcore.io import load_map, open_frames, save_map  # noqa: E402
 from kfcore.mapping import Localizer, build_map, localize_frames, make_executor  # noqa: E402
 
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("KFMAP_CACHE", Path.home() / ".cache" / "kfmap")) / "bench"
-
-
-def rendered(preset: str, run: str, size: str) -> Path:
-    out = cache_dir() / f"{preset}-{run}-{size}"
-    if not (out / "frames.csv").is_file():
-        r = sim.simulate(preset, run=run, size=size)
-        sim.write_run(r, out, progress=True, overwrite=True)
-    return out
+sys.path.insert(0, str(REPO / "bench"))
+from bench_pipeline import rendered  # noqa: E402  (the cached preset renders)
 
 
 def repeated_frames(src: Path, n: int, folder: Path) -> Path:

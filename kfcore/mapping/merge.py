@@ -326,6 +326,16 @@ class _Pool:
         return self.maps[key[0]].poses[key[1]]
 
 
+def _verify_uncached(pool, pairs, params, rules, executor) -> None:
+    """S-verify the candidate pairs not verified yet; their results go to ``pool.verified_cache``."""
+    todo = [c for c in pairs if (c.a, c.b) not in pool.verified_cache]
+    for c, res in zip(todo, verify_pairs(todo, pool.image_of, pool.features_of,
+                                         pool.maps[0].camera, pool.match_params,
+                                         min_similarity=params.min_similarity,
+                                         min_points=rules["min_points"], executor=executor)):
+        pool.verified_cache[(c.a, c.b)] = res
+
+
 def _attempt(pool, m, placed, params, rules, executor, record) -> Placement:
     """Try to place map ``m`` on the placed maps (``placed``: map index -> transform)."""
     kmap = pool.maps[m]
@@ -335,12 +345,7 @@ def _attempt(pool, m, placed, params, rules, executor, record) -> Placement:
                             placed_keys, histograms=pool.histograms,
                             prefilter_keep=params.prefilter_keep,
                             max_retrieved=params.max_retrieved)
-    todo = [c for c in cands if (c.a, c.b) not in pool.verified_cache]
-    for c, res in zip(todo, verify_pairs(todo, pool.image_of, pool.features_of,
-                                         pool.maps[0].camera, pool.match_params,
-                                         min_similarity=params.min_similarity,
-                                         min_points=rules["min_points"], executor=executor)):
-        pool.verified_cache[(c.a, c.b)] = res
+    _verify_uncached(pool, cands, params, rules, executor)
     record["candidates"] += cands
     pairs = []
     for c in cands:
@@ -385,12 +390,7 @@ def _overlap_check(pool, m, placed, transform, params, rules, executor, record):
         if d.size and d.min() <= reach:
             checks.append(CandidatePair(a=placed_keys[int(np.argmin(d))], b=(m, n),
                                         histogram_distance=float("nan"), votes=-1))
-    todo = [c for c in checks if (c.a, c.b) not in pool.verified_cache]
-    for c, res in zip(todo, verify_pairs(todo, pool.image_of, pool.features_of,
-                                         pool.maps[0].camera, pool.match_params,
-                                         min_similarity=params.min_similarity,
-                                         min_points=rules["min_points"], executor=executor)):
-        pool.verified_cache[(c.a, c.b)] = res
+    _verify_uncached(pool, checks, params, rules, executor)
     confirmed = 0
     for c in checks:
         res = pool.verified_cache[(c.a, c.b)]
